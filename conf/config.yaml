@@ -1,0 +1,27 @@
+# Top-level config of `lsgsfw localize`. Every group option extends a structured-config schema
+# (registered by the framework or by the plugin that provides it), so unknown keys and wrong
+# types fail at composition time.
+defaults:
+  - lsgsfw_base
+  - dataset: synthetic_uav
+  - renderer: torch
+  - retriever: anyloc
+  - relpose: opencv
+  - searcher: photometric
+  - refiner: laplacian
+  - optional experiment: null
+  - _self_
+
+hydra:
+  run:
+    dir: outputs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        kv_sep: "="
+        item_sep: ","
+        exclude_keys: [hydra.launcher, progress]

@@ -1,0 +1,110 @@
+"""Structured-config schemas (Hydra) of the framework itself: the run, the pipeline, datasets.
+
+Stage options (renderer, retriever, relpose, searcher, refiner) get their schemas from the plugins
+that register them (see :mod:`lsgsfw.plugin.registry`). Everything is stored in Hydra's ConfigStore
+by :func:`store_framework_configs`, so a typo in a key or a wrong type fails at composition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from omegaconf import MISSING
+
+
+@dataclass
+class QueryConfig:
+    """Which queries of the dataset a run localizes."""
+
+    shard: int = 0  # this run handles queries with index % num_shards == shard
+    num_shards: int = 1
+    limit: Optional[int] = None  # at most this many queries (after sharding), for quick runs
+    names: list[str] = field(default_factory=list)  # only these query names (empty: all)
+
+
+@dataclass
+class PipelineConfig:
+    """Settings of the three-phase pipeline that are not owned by one stage."""
+
+    phases: int = 3  # 1: retrieval only, 2: + relpose and search, 3: + refinement
+    device: str = "cpu"
+    relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
+    anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
+    anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
+    max_image_size: int = 0  # queries larger than this (long side) are downscaled, K with them; 0: keep
+
+
+@dataclass
+class EvalConfig:
+    """Thresholds of the recall table: pairs (degrees, scene units)."""
+
+    thresholds: list[list[float]] = field(default_factory=lambda: [[2.0, 20.0], [1.0, 10.0], [0.1, 0.2]])
+    pass_threshold: list[float] = field(default_factory=lambda: [0.1, 0.2])
+    num_split_images: int = 4  # diagonal split images written to the report
+
+
+@dataclass
+class DatasetConfig:
+    """Common fields of every dataset option."""
+
+    name: str = MISSING
+    query_every: int = 3  # paper's split: names sorted, every third image is a query
+    query_offset: int = 0  # which image of each group of `query_every` is the query
+
+
+@dataclass
+class ColmapDatasetConfig(DatasetConfig):
+    """A folder laid out as the paper's data: images/, sparse/0 (or sparse/), map.ply."""
+
+    name: str = "colmap"
+    root: str = MISSING
+    map: Optional[str] = None  # overrides DIR/map.ply and DIR/point_cloud/iteration_*/point_cloud.ply
+    images: str = "images"
+    query_list: Optional[str] = None  # hloc query_list_with_intrinsics.txt: queries without poses
+    max_image_size: int = 0  # long side; 0 keeps the original size
+
+
+@dataclass
+class SyntheticUAVConfig(DatasetConfig):
+    """The built-in procedural UAV benchmark (generated into a cache on first use)."""
+
+    name: str = "synthetic_uav"
+    preset: str = "small"  # tiny | small | large
+    seed: int = 0
+    cache_dir: str = "${cache_dir}/synthetic_uav"
+    # Optional overrides of preset parameters (null keeps the preset's value).
+    num_gaussians: Optional[int] = None
+    image_width: Optional[int] = None
+    image_height: Optional[int] = None
+    num_frames: Optional[int] = None
+
+
+@dataclass
+class LocalizeConfig:
+    """Top-level config of `lsgsfw localize`."""
+
+    dataset: Any = MISSING
+    renderer: Any = MISSING
+    retriever: Any = MISSING
+    relpose: Any = MISSING
+    searcher: Any = MISSING
+    refiner: Any = MISSING
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    query: QueryConfig = field(default_factory=QueryConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    experiment_name: str = "default"
+    output_dir: str = "${hydra:runtime.output_dir}"
+    cache_dir: str = "${oc.env:LSGSFW_CACHE,${oc.env:HOME}/.cache/lsgsfw}"
+    seed: int = 0
+    progress: bool = True
+
+
+def store_framework_configs() -> None:
+    """Store the framework's schemas in Hydra's ConfigStore (idempotent)."""
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(name="lsgsfw_base", node=LocalizeConfig)
+    cs.store(group="dataset", name="colmap_schema", node=ColmapDatasetConfig)
+    cs.store(group="dataset", name="synthetic_uav_schema", node=SyntheticUAVConfig)

@@ -1,0 +1,100 @@
+"""Registry of components: kind -> name -> (factory, config schema)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from ..interfaces import INTERFACES
+
+KINDS = tuple(INTERFACES)
+
+
+class UnknownComponentError(KeyError):
+    """A config names a component that no loaded plugin registered."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; show it plainly
+        return str(self.args[0])
+
+
+class StageNotAvailableError(RuntimeError):
+    """A stage was selected whose plugin is not available (missing or failed to import)."""
+
+
+@dataclass(frozen=True)
+class ComponentEntry:
+    """One registered component."""
+
+    kind: str
+    name: str
+    factory: Callable[[Any], Any]
+    schema: type
+    plugin: str = ""  # name of the plugin that registered it
+    distribution: str = ""
+    version: str = ""
+
+
+class Registry:
+    """Maps ``kind -> name -> ComponentEntry``; filled by the ``lsgsfw_register`` hook.
+
+    Adding an entry also stores its config schema in Hydra's ConfigStore as
+    ``<kind>/<name>_schema`` (extended by the YAML option ``conf/<kind>/<name>.yaml`` where it
+    exists) and, for components without a YAML option (third-party plugins), as ``<kind>/<name>``.
+    """
+
+    def __init__(self, yaml_options: dict[str, set[str]] | None = None, store_in_hydra: bool = True) -> None:
+        self._entries: dict[str, dict[str, ComponentEntry]] = {kind: {} for kind in KINDS}
+        self._yaml_options = yaml_options if yaml_options is not None else {}
+        self._store_in_hydra = store_in_hydra
+        self.current_plugin: tuple[str, str, str] = ("", "", "")  # (plugin, distribution, version)
+
+    def add(self, kind: str, name: str, factory: Callable[[Any], Any], schema: type) -> None:
+        """Register ``factory`` (called with the config node) and its dataclass ``schema``."""
+        if kind not in self._entries:
+            raise ValueError(f"unknown component kind {kind!r}; kinds are {', '.join(KINDS)}")
+        if not dataclasses.is_dataclass(schema):
+            raise TypeError(f"config schema of {kind}/{name} must be a dataclass, got {schema!r}")
+        fields = {f.name: f for f in dataclasses.fields(schema)}
+        if "name" not in fields or fields["name"].default != name:
+            raise ValueError(f"config schema {schema.__name__} of {kind}/{name} needs a field `name: str = {name!r}`")
+        if name in self._entries[kind]:
+            other = self._entries[kind][name]
+            raise ValueError(f"{kind}/{name} is registered twice: by {other.plugin!r} and by {self.current_plugin[0]!r}")
+        plugin, dist, version = self.current_plugin
+        self._entries[kind][name] = ComponentEntry(kind, name, factory, schema, plugin, dist, version)
+        if self._store_in_hydra:
+            from hydra.core.config_store import ConfigStore
+
+            cs = ConfigStore.instance()
+            cs.store(group=kind, name=f"{name}_schema", node=schema)
+            if name not in self._yaml_options.get(kind, set()):
+                cs.store(group=kind, name=name, node=schema)
+
+    def get(self, kind: str, name: str) -> ComponentEntry:
+        """The entry ``kind/name``; an unknown name fails with the available names."""
+        if kind not in self._entries:
+            raise UnknownComponentError(f"unknown component kind {kind!r}; kinds are {', '.join(KINDS)}")
+        try:
+            return self._entries[kind][name]
+        except KeyError:
+            available = ", ".join(sorted(self._entries[kind])) or "(none)"
+            raise UnknownComponentError(
+                f"no {kind} named {name!r} is registered; available {kind}s: {available} "
+                f"(see `lsgsfw plugins` for plugins that failed to load)"
+            ) from None
+
+    def create(self, kind: str, cfg: Any) -> Any:
+        """Build the component selected by ``cfg.name`` and check it implements its interface."""
+        entry = self.get(kind, cfg.name)
+        component = entry.factory(cfg)
+        interface = INTERFACES[kind]
+        if not isinstance(component, interface):
+            raise TypeError(f"factory of {kind}/{cfg.name} returned {type(component).__name__}, not a {interface.__name__}")
+        return component
+
+    def names(self, kind: str) -> list[str]:
+        return sorted(self._entries[kind])
+
+    def entries(self) -> list[ComponentEntry]:
+        return [entry for kind in KINDS for _, entry in sorted(self._entries[kind].items())]

@@ -1,0 +1,1 @@
+"""Built-in plugin refine_laplacian (being written)."""

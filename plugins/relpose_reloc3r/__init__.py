@@ -1,0 +1,1 @@
+"""Built-in plugin relpose_reloc3r (being written)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin renderer_torch (being written)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin retrieval_anyloc (being written)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin search_photometric (being written)."""
