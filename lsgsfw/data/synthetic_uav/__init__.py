@@ -1,0 +1,1 @@
+"""Built-in procedural UAV benchmark (synthetic_uav dataset)."""
