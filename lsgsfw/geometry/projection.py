@@ -1,0 +1,58 @@
+"""Pinhole projection helpers (pixel centres at +0.5, OpenCV axes)."""
+
+from __future__ import annotations
+
+import torch
+
+from ..types import Camera
+from .se3 import invert_pose
+
+
+def pixel_ray_camera(pixel: torch.Tensor, camera: Camera) -> torch.Tensor:
+    """Camera-frame ray ``[..., 3]`` with z = 1 through continuous pixel coordinates ``[..., 2]``."""
+    K = camera.K.to(pixel.dtype)
+    x = (pixel[..., 0] - K[0, 2]) / K[0, 0]
+    y = (pixel[..., 1] - K[1, 2]) / K[1, 1]
+    return torch.stack([x, y, torch.ones_like(x)], -1)
+
+
+def project_points(points_world: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixels ``[N, 2]`` and depths ``[N]`` of world points ``[N, 3]``."""
+    pose = cam_from_world.to(points_world.dtype)
+    cam = points_world @ pose[:3, :3].T + pose[:3, 3]
+    K = camera.K.to(points_world.dtype)
+    z = cam[:, 2]
+    safe_z = torch.where(z.abs() < 1e-12, torch.full_like(z, 1e-12), z)
+    u = K[0, 0] * cam[:, 0] / safe_z + K[0, 2]
+    v = K[1, 1] * cam[:, 1] / safe_z + K[1, 2]
+    return torch.stack([u, v], -1), z
+
+
+def backproject_pixel(
+    pixel: torch.Tensor,
+    depth: torch.Tensor,
+    alpha: torch.Tensor,
+    camera: Camera,
+    cam_from_world: torch.Tensor,
+    radius: int = 2,
+    min_alpha: float = 0.5,
+) -> tuple[torch.Tensor, float] | None:
+    """World point ``[3]`` and its depth at ``pixel`` ``[2]`` from an expected-depth map ``[H, W]``.
+
+    The depth is the mean over the ``(2r+1)^2`` neighbourhood of pixels whose alpha is at least
+    ``min_alpha`` (low-alpha pixels have unreliable expected depth). ``None`` when no pixel qualifies.
+    """
+    height, width = depth.shape
+    col = int(torch.clamp(pixel[0].floor(), 0, width - 1))
+    row = int(torch.clamp(pixel[1].floor(), 0, height - 1))
+    r0, r1 = max(0, row - radius), min(height, row + radius + 1)
+    c0, c1 = max(0, col - radius), min(width, col + radius + 1)
+    window_depth = depth[r0:r1, c0:c1].double()
+    valid = (alpha[r0:r1, c0:c1] >= min_alpha) & (window_depth > 0) & torch.isfinite(window_depth)
+    if not bool(valid.any()):
+        return None
+    d = float(window_depth[valid].mean())
+    point_cam = pixel_ray_camera(pixel.double(), camera) * d
+    world_from_cam = invert_pose(cam_from_world.double())
+    point_world = world_from_cam[:3, :3] @ point_cam + world_from_cam[:3, 3]
+    return point_world, d

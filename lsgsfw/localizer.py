@@ -1,0 +1,167 @@
+"""Localization of one query: the three phases of LSGS-Loc, reading top to bottom like the paper.
+
+Phase 1 retrieves candidates, Phase 2 estimates the rotation relative to a render at each candidate,
+anchors the search at the back-projected centre correspondence and searches the camera centre along
+the viewing ray, Phase 3 refines the best searched pose photometrically.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+from .geometry.projection import backproject_pixel
+from .interfaces import Refiner, RelPose, Renderer, Retriever, Searcher
+from .types import Camera, GaussianScene, RefineResult, RetrievalHit, SearchProblem, SearchResult
+
+
+class StageError(RuntimeError):
+    """A stage failed for one query; ``stage`` names it."""
+
+    def __init__(self, stage: str, message: str) -> None:
+        super().__init__(f"{stage}: {message}")
+        self.stage = stage
+
+
+@dataclass
+class Stages:
+    """The components of a run; later phases are ``None`` when they are not run."""
+
+    renderer: Renderer
+    retriever: Retriever
+    relpose: RelPose | None = None
+    searcher: Searcher | None = None
+    refiner: Refiner | None = None
+
+
+@dataclass
+class QueryOutcome:
+    """Per-phase poses (``[4, 4]`` cam_from_world) and what happened on the way."""
+
+    poses: dict[int, torch.Tensor] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    refine: RefineResult | None = None
+
+
+@dataclass
+class Localizer:
+    """Runs the phases for one query image; settings from ``PipelineConfig``."""
+
+    stages: Stages
+    scene: GaussianScene
+    phases: int = 3
+    relpose_min_confidence: float = 0.2
+    anchor_min_alpha: float = 0.5
+    anchor_radius: int = 2
+
+    def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
+        """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
+        started = time.perf_counter()
+        hits = self._retrieve(query, outcome)
+        if self.phases >= 2:
+            search = self._search(query, camera, hits, outcome)
+            outcome.poses[2] = search.cam_from_world.detach().double()
+        if self.phases >= 3:
+            outcome.refine = self._refine(query, camera, outcome.poses[2], outcome)
+            outcome.poses[3] = outcome.refine.cam_from_world.detach().double()
+        outcome.timings["total"] = time.perf_counter() - started
+        return outcome
+
+    # Phase 1 -------------------------------------------------------------------------------
+    def _retrieve(self, query: torch.Tensor, outcome: QueryOutcome) -> list[RetrievalHit]:
+        t0 = time.perf_counter()
+        hits = self.stages.retriever.retrieve(query)
+        outcome.timings["retrieval"] = time.perf_counter() - t0
+        if not hits:
+            raise StageError("retrieval", "the retriever returned no candidates")
+        best = max(hits, key=lambda hit: hit.score)
+        outcome.poses[1] = best.view.cam_from_world.double()
+        outcome.diagnostics["retrieval"] = [
+            {"name": hit.view.name, "source": hit.source, "score": float(hit.score), "rank": hit.rank} for hit in hits
+        ]
+        return hits
+
+    # Phase 2 -------------------------------------------------------------------------------
+    def _search(self, query: torch.Tensor, camera: Camera, hits: list[RetrievalHit], outcome: QueryOutcome) -> SearchResult:
+        assert self.stages.relpose is not None and self.stages.searcher is not None
+        best: SearchResult | None = None
+        per_candidate = []
+        outcome.timings.setdefault("relpose", 0.0)
+        outcome.timings.setdefault("search", 0.0)
+        for hit in hits:
+            info: dict[str, Any] = {"name": hit.view.name, "source": hit.source}
+            try:
+                result = self._search_candidate(query, camera, hit, outcome, info)
+            except StageError as error:  # one bad candidate does not sink the query
+                info["error"] = str(error)
+                per_candidate.append(info)
+                continue
+            info["loss"] = float(result.loss)
+            per_candidate.append(info)
+            if best is None or result.loss < best.loss:
+                best = result
+        outcome.diagnostics["candidates"] = per_candidate
+        if best is None:
+            raise StageError("search", "no retrieval candidate gave a searchable anchor: " + "; ".join(c.get("error", "") for c in per_candidate))
+        return best
+
+    def _search_candidate(self, query, camera, hit, outcome, info) -> SearchResult:
+        ref_cam_from_world = hit.view.cam_from_world.double()
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            ref_render = self.stages.renderer.render(self.scene, camera, ref_cam_from_world.to(self.scene.dtype))
+        estimate = self.stages.relpose.estimate(query, camera, ref_render.rgb.float().clamp(0, 1), camera)
+        outcome.timings["relpose"] += time.perf_counter() - t0
+        info["relpose_confidence"] = float(estimate.confidence)
+        R_ref = ref_cam_from_world[:3, :3]
+        if estimate.confidence >= self.relpose_min_confidence:
+            query_rotation = estimate.query_from_ref[:3, :3].double() @ R_ref
+            query_pixel, ref_pixel = estimate.query_pixel.double(), estimate.ref_pixel.double()
+        else:  # not trusted: keep the reference rotation and anchor at the image centre
+            info["relpose_fallback"] = estimate.diagnostics.get("reason", "low confidence")
+            query_rotation = R_ref
+            query_pixel = ref_pixel = torch.tensor([camera.cx, camera.cy], dtype=torch.float64)
+        anchor = backproject_pixel(ref_pixel, ref_render.depth, ref_render.alpha, camera, ref_cam_from_world,
+                                   radius=self.anchor_radius, min_alpha=self.anchor_min_alpha)
+        if anchor is None:
+            raise StageError("search", f"no rendered depth (alpha >= {self.anchor_min_alpha}) around the anchor pixel {ref_pixel.tolist()}")
+        anchor_world, anchor_depth = anchor
+        info["anchor_depth"] = anchor_depth
+        problem = SearchProblem(
+            query=query, camera=camera, query_rotation=query_rotation, query_pixel=query_pixel,
+            anchor_world=anchor_world, anchor_depth=anchor_depth, ref_cam_from_world=ref_cam_from_world,
+            ref_render=ref_render, ref_camera=camera,
+        )
+        t0 = time.perf_counter()
+        result = self.stages.searcher.search(problem, self.scene, self.stages.renderer)
+        outcome.timings["search"] += time.perf_counter() - t0
+        if not torch.isfinite(result.cam_from_world).all():
+            raise StageError("search", "the searcher returned a non-finite pose")
+        return result
+
+    # Phase 3 -------------------------------------------------------------------------------
+    def _refine(self, query, camera, init_cam_from_world, outcome) -> RefineResult:
+        assert self.stages.refiner is not None
+        t0 = time.perf_counter()
+        result = self.stages.refiner.refine(query, camera, init_cam_from_world, self.scene, self.stages.renderer)
+        outcome.timings["refine"] = time.perf_counter() - t0
+        outcome.diagnostics["refine"] = {"stop_reason": result.stop_reason, "iterations": int(result.pose_history.shape[0]),
+                                         "best_loss": float(result.best_loss), **_jsonable(result.diagnostics)}
+        return result
+
+
+def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, torch.Tensor):
+            value = value.tolist() if value.numel() <= 64 else None
+        if value is None or isinstance(value, (bool, int, float, str, list, dict)):
+            out[key] = value
+    return out
+
+
+__all__ = ["Localizer", "QueryOutcome", "StageError", "Stages"]

@@ -1,0 +1,265 @@
+"""The main job: localize every query of a dataset and write the run directory.
+
+Run directory (DESIGN.md "Outputs of a run"): ``results.jsonl`` (one line per query, appended as
+each query finishes), ``estimated_poses.txt`` (COLMAP images.txt, final phase), ``summary.json``,
+``report.md`` with plots, ``run_config.yaml`` (the config the results belong to) and
+``database_centers.npy``. Re-running the same command resumes: done queries are skipped; a
+different config in the same folder is refused.
+"""
+
+from __future__ import annotations
+
+import logging
+import statistics
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from .geometry import camera_center, center_error, pose_to_qvec_tvec, rotation_error_deg
+from .localizer import Localizer, QueryOutcome, StageError, Stages
+from .plugin import get_plugin_system
+from .types import View
+
+log = logging.getLogger("lsgsfw")
+
+#: keys that do not change results: a resumed run may differ in these
+NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "eval")
+
+
+class RunConfigMismatch(RuntimeError):
+    """The run directory holds results of a different config."""
+
+
+def result_config(cfg: DictConfig) -> dict[str, Any]:
+    """The parts of the config that determine the results (what a resumed run must share)."""
+    container = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=False)
+    for dotted in NON_RESULT_KEYS:
+        node = container
+        *parents, leaf = dotted.split(".")
+        for key in parents:
+            node = node.get(key, {})
+        node.pop(leaf, None)
+    return container
+
+
+def claim_run_dir(run_dir: Path, cfg: DictConfig) -> None:
+    """Write ``run_config.yaml`` or check that the existing one matches ``cfg``."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path = run_dir / "run_config.yaml"
+    current = result_config(cfg)
+    if config_path.exists():
+        previous = OmegaConf.to_container(OmegaConf.load(config_path))
+        if previous != current:
+            changed = sorted(_diff_keys(previous, current))
+            raise RunConfigMismatch(
+                f"{run_dir} holds results of a different config (changed: {', '.join(changed[:8])}); "
+                f"results are never mixed: use another output folder (hydra.run.dir=...) or delete it"
+            )
+        return
+    tmp = config_path.with_suffix(".tmp")
+    tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(current)))
+    tmp.replace(config_path)
+
+
+def _diff_keys(a: Any, b: Any, prefix: str = "") -> set[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        keys = set(a) | set(b)
+        return set().union(*(_diff_keys(a.get(k), b.get(k), f"{prefix}{k}.") for k in keys)) if keys else set()
+    return set() if a == b else {prefix.rstrip(".")}
+
+
+def select_queries(queries: list[View], shard: int, num_shards: int, names: list[str], limit: int | None) -> list[View]:
+    """The queries of this shard (index % num_shards == shard), optionally by name and capped."""
+    if not 0 <= shard < num_shards:
+        raise ValueError(f"query.shard={shard} must be in [0, query.num_shards={num_shards})")
+    selected = [view for index, view in enumerate(queries) if index % num_shards == shard]
+    if names:
+        unknown = sorted(set(names) - {view.name for view in queries})
+        if unknown:
+            raise ValueError(f"query.names has names that are not queries of the dataset: {unknown[:5]}")
+        selected = [view for view in selected if view.name in set(names)]
+    return selected[:limit] if limit is not None else selected
+
+
+def build_stages(cfg: DictConfig) -> Stages:
+    """Components for the phases that run (``pipeline.phases``), built through the registry."""
+    registry = get_plugin_system().registry
+    phases = cfg.pipeline.phases
+    return Stages(
+        renderer=registry.create("renderer", cfg.renderer),
+        retriever=registry.create("retriever", cfg.retriever),
+        relpose=registry.create("relpose", cfg.relpose) if phases >= 2 else None,
+        searcher=registry.create("searcher", cfg.searcher) if phases >= 2 else None,
+        refiner=registry.create("refiner", cfg.refiner) if phases >= 3 else None,
+    )
+
+
+def make_record(view: View, outcome: QueryOutcome, error: StageError | Exception | None) -> dict[str, Any]:
+    """The results.jsonl line of one query (see DESIGN.md and lsgsfw.eval.records)."""
+    gt = view.cam_from_world
+    phases = {}
+    for phase, pose in sorted(outcome.poses.items()):
+        qvec, tvec = pose_to_qvec_tvec(pose)
+        entry: dict[str, Any] = {"qvec": qvec, "tvec": tvec, "rotation_error_deg": None, "center_error": None}
+        if gt is not None:
+            entry["rotation_error_deg"] = float(rotation_error_deg(pose, gt))
+            entry["center_error"] = float(center_error(pose, gt))
+        phases[str(phase)] = entry
+    history = None
+    if outcome.refine is not None and gt is not None:
+        poses = outcome.refine.pose_history.double()
+        history = {
+            "rotation_error_deg": rotation_error_deg(poses, gt.expand_as(poses)).tolist(),
+            "center_error": center_error(poses, gt.expand_as(poses)).tolist(),
+        }
+    gt_entry = None
+    if gt is not None:
+        qvec, tvec = pose_to_qvec_tvec(gt)
+        gt_entry = {"qvec": qvec, "tvec": tvec}
+    return {
+        "name": view.name,
+        "status": "ok" if error is None else "failed",
+        "error": None if error is None else str(error),
+        "failed_stage": getattr(error, "stage", None) if error is not None else None,
+        "phases": phases,
+        "gt": gt_entry,
+        "timings": outcome.timings,
+        "refine_history": history,
+        "metadata": dict(view.metadata),
+        "diagnostics": outcome.diagnostics,
+    }
+
+
+def write_estimated_poses(path: Path, records: list[dict[str, Any]], camera_ids: dict[str, int]) -> None:
+    """COLMAP images.txt of the final phase of every localized query (no 2D points)."""
+    lines = ["# Image list with two lines of data per image:", "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
+             "#   POINTS2D[] as (X, Y, POINT3D_ID)"]
+    for image_id, record in enumerate(sorted(records, key=lambda r: r["name"]), start=1):
+        if not record["phases"]:
+            continue
+        final = record["phases"][max(record["phases"], key=int)]
+        values = " ".join(f"{v:.12g}" for v in [*final["qvec"], *final["tvec"]])
+        lines += [f"{image_id} {values} {camera_ids.get(record['name'], 1)} {record['name']}", ""]
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+
+
+def _progress(iterable, enabled: bool, total: int):
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc="localize", unit="query", dynamic_ncols=True)
+
+
+def run_localization(cfg: DictConfig) -> dict[str, Any]:
+    """Localize the queries selected by ``cfg`` and write the run directory; returns the summary."""
+    from .data import load_dataset
+    from .eval.records import append_record, load_records
+    from .eval.report import write_report
+    from .eval.summary import summarize
+
+    system = get_plugin_system()
+    system.manager.hook.lsgsfw_configure(config=cfg)
+    run_dir = Path(cfg.output_dir)
+    claim_run_dir(run_dir, cfg)
+    torch.manual_seed(cfg.seed)
+    results_path = run_dir / "results.jsonl"
+
+    t0 = time.perf_counter()
+    dataset = load_dataset(cfg.dataset)
+    queries = select_queries(dataset.queries, cfg.query.shard, cfg.query.num_shards, list(cfg.query.names), cfg.query.limit)
+    done = {record["name"] for record in load_records(results_path)}
+    todo = [view for view in queries if view.name not in done]
+    log.info("dataset %s: %d database views, %d queries selected, %d already done", dataset.name, len(dataset.database), len(queries), len(done))
+    np.save(run_dir / "database_centers.npy", np.array([camera_center(v.cam_from_world).tolist() for v in dataset.database]))
+
+    scene = dataset.load_scene()
+    stages = build_stages(cfg)
+    setup = {"dataset": time.perf_counter() - t0}
+    t1 = time.perf_counter()
+    if todo:
+        stages.retriever.build(dataset.database, scene=scene, renderer=stages.renderer, cache_dir=Path(cfg.cache_dir) / "retrieval")
+    setup["retrieval_build"] = time.perf_counter() - t1
+    pipeline = cfg.pipeline
+    localizer = Localizer(stages, scene, phases=pipeline.phases, relpose_min_confidence=pipeline.relpose_min_confidence,
+                          anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius)
+
+    final_errors: list[float] = []
+    bar = _progress(todo, cfg.progress, len(todo))
+    for view in bar:
+        outcome = QueryOutcome()
+        error: Exception | None = None
+        try:
+            image = view.load_image()
+            localizer.localize(image, view.camera, outcome)
+        except StageError as stage_error:
+            error = stage_error
+        except Exception as unexpected:  # recorded with its reason; the other queries go on
+            error = unexpected
+            outcome.diagnostics["traceback"] = traceback.format_exc(limit=6)
+            log.warning("query %s failed: %s", view.name, unexpected)
+        record = make_record(view, outcome, error)
+        append_record(results_path, record)
+        final = record["phases"].get(str(max(outcome.poses))) if outcome.poses else None
+        if final and final["center_error"] is not None:
+            final_errors.append(final["center_error"])
+            if hasattr(bar, "set_postfix"):
+                bar.set_postfix(median_center_err=f"{statistics.median(final_errors):.3g}")
+
+    records = [r for r in load_records(results_path) if r["name"] in {v.name for v in queries}]
+    summary = summarize(records, thresholds=[list(t) for t in cfg.eval.thresholds], pass_threshold=tuple(cfg.eval.pass_threshold))
+    summary["setup_seconds"] = setup
+    summary["objective"] = _objective(summary)
+    _write_json(run_dir / "summary.json", summary)
+    camera_ids = {view.name: 1 for view in queries}
+    write_estimated_poses(run_dir / "estimated_poses.txt", records, camera_ids)
+    split_images = _split_images(records, queries, scene, stages, cfg.eval.num_split_images, run_dir)
+    write_report(run_dir, records, summary, database_centers=np.load(run_dir / "database_centers.npy"), split_images=split_images)
+    log.info("run directory: %s", run_dir)
+    return summary
+
+
+def _objective(summary: dict[str, Any]) -> float | None:
+    """A scalar for sweepers: recall of the last phase at the tightest threshold (if known)."""
+    try:
+        phases = summary["phases"]
+        last = phases[max(phases, key=int)]
+        recalls = last["recall"]
+        return float(list(recalls.values())[-1])
+    except (KeyError, ValueError, TypeError, IndexError, AttributeError):
+        return None
+
+
+def _split_images(records, queries, scene, stages: Stages, count: int, run_dir: Path):
+    """(name, query, render at the final pose) for the first ``count`` localized queries."""
+    by_name = {view.name: view for view in queries}
+    out = []
+    for record in sorted(records, key=lambda r: r["name"]):
+        if len(out) >= count:
+            break
+        if not record["phases"] or record["name"] not in by_name:
+            continue
+        view = by_name[record["name"]]
+        final = record["phases"][max(record["phases"], key=int)]
+        from .geometry import pose_from_qvec_tvec
+
+        pose = pose_from_qvec_tvec(final["qvec"], final["tvec"]).to(scene.dtype)
+        with torch.no_grad():
+            render = stages.renderer.render(scene, view.camera, pose).rgb.clamp(0, 1)
+        out.append((view.name, view.load_image().numpy(), render.float().numpy()))
+    return out
+
+
+def _write_json(path: Path, data: Any) -> None:
+    import json
+
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=float))
+    tmp.replace(path)

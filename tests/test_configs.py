@@ -1,0 +1,68 @@
+"""Every option of every config group composes; typos and wrong types fail with Hydra's message."""
+
+from __future__ import annotations
+
+from importlib.resources import files
+
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.config_store import ConfigStore
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
+
+from lsgsfw.config import store_framework_configs
+from lsgsfw.plugin import get_plugin_system
+
+GROUPS = ("dataset", "renderer", "retriever", "relpose", "searcher", "refiner", "experiment")
+
+
+def _options(group: str) -> list[str]:
+    """Options of ``group``: YAML files in the packaged configs plus ConfigStore-only entries."""
+    yaml = {p.name[:-5] for p in files("lsgsfw_conf").joinpath(group).iterdir() if p.name.endswith(".yaml")}
+    stored = ConfigStore.instance().repo.get(group, {})
+    store_only = {name[:-5] for name in stored if name.endswith(".yaml") and not name.endswith("_schema.yaml")}
+    return sorted(yaml | store_only)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def hydra_configs():
+    store_framework_configs()
+    get_plugin_system()
+    with initialize_config_module("lsgsfw_conf", version_base="1.3"):
+        yield
+
+
+def test_default_config_composes_with_every_stage():
+    cfg = compose("config")
+    for group in GROUPS[:-1]:
+        assert cfg[group].name, group
+    assert cfg.dataset.name == "synthetic_uav"
+
+
+@pytest.mark.parametrize("group", GROUPS)
+def test_every_option_of_every_group_composes(group):
+    options = _options(group)
+    assert options, f"config group {group} has no options"
+    for option in options:
+        cfg = compose("config", overrides=[f"{group}={option}"] + (["dataset.root=/data"] if option == "colmap" else []))
+        if group != "experiment":
+            assert cfg[group].name == option, (group, option)
+        OmegaConf.to_container(cfg[group] if group != "experiment" else cfg.pipeline, resolve=False)
+
+
+def test_a_typo_in_a_key_fails_clearly():
+    with pytest.raises(ConfigCompositionException) as info:
+        compose("config", overrides=["refiner.iters=10"])
+    assert "iters" in str(info.value.__cause__ or info.value)
+
+
+def test_a_wrong_type_fails_clearly():
+    with pytest.raises(ConfigCompositionException) as info:
+        compose("config", overrides=["pipeline.phases=three"])
+    assert "phases" in str(info.value.__cause__ or info.value)
+
+
+def test_an_unknown_option_lists_the_available_ones():
+    with pytest.raises(ConfigCompositionException) as info:
+        compose("config", overrides=["refiner=does_not_exist"])
+    assert "laplacian" in str(info.value)
