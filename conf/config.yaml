@@ -14,9 +14,10 @@ defaults:
 
 hydra:
   run:
-    dir: outputs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
+    # deterministic, so that re-running the same command resumes in the same folder
+    dir: outputs/${experiment_name}_${dataset.name}/${hydra.job.override_dirname}
   sweep:
-    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    dir: multirun/${dataset.name}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
     chdir: false

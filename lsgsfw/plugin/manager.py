@@ -98,6 +98,10 @@ def create_plugin_system(extra_plugins: tuple[object, ...] = (), store_in_hydra:
             dist, version = origins.get(name, ("", ""))
             system.failures.append(PluginFailure(name, dist, version, f"{type(exc).__name__} in lsgsfw_register: {exc}"))
     system.registry.current_plugin = ("", "", "")
+    system.registry.unavailable = {f.name: f.error.splitlines()[0] for f in system.failures}
+    system.registry.unavailable.update({name: f"blocked by ${BLOCK_ENV_VAR}" for name in system.blocked})
+    if store_in_hydra:
+        system.registry.store_missing_yaml_options()
     return system
 
 

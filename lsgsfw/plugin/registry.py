@@ -48,6 +48,7 @@ class Registry:
         self._yaml_options = yaml_options if yaml_options is not None else {}
         self._store_in_hydra = store_in_hydra
         self.current_plugin: tuple[str, str, str] = ("", "", "")  # (plugin, distribution, version)
+        self.unavailable: dict[str, str] = {}  # plugin name -> why it is not loaded (failed/blocked)
 
     def add(self, kind: str, name: str, factory: Callable[[Any], Any], schema: type) -> None:
         """Register ``factory`` (called with the config node) and its dataclass ``schema``."""
@@ -79,9 +80,10 @@ class Registry:
             return self._entries[kind][name]
         except KeyError:
             available = ", ".join(sorted(self._entries[kind])) or "(none)"
+            unavailable = "; ".join(f"{plugin}: {why}" for plugin, why in sorted(self.unavailable.items()))
             raise UnknownComponentError(
-                f"no {kind} named {name!r} is registered; available {kind}s: {available} "
-                f"(see `lsgsfw plugins` for plugins that failed to load)"
+                f"no {kind} named {name!r} is registered; available {kind}s: {available}"
+                + (f". Plugins not loaded: {unavailable}" if unavailable else "")
             ) from None
 
     def create(self, kind: str, cfg: Any) -> Any:
@@ -92,6 +94,19 @@ class Registry:
         if not isinstance(component, interface):
             raise TypeError(f"factory of {kind}/{cfg.name} returned {type(component).__name__}, not a {interface.__name__}")
         return component
+
+    def store_missing_yaml_options(self) -> None:
+        """Let YAML options of unavailable plugins compose, so that choosing one fails at build time
+        with the registry's message (available names, why the plugin is missing) instead of a
+        missing-schema error from Hydra."""
+        from hydra.core.config_store import ConfigStore
+
+        cs = ConfigStore.instance()
+        for kind, names in self._yaml_options.items():
+            if kind not in self._entries:
+                continue
+            for name in names - set(self._entries[kind]):
+                cs.store(group=kind, name=f"{name}_schema", node={"name": name})
 
     def names(self, kind: str) -> list[str]:
         return sorted(self._entries[kind])
