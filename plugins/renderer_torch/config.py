@@ -1,0 +1,31 @@
+"""Config schema of the ``torch`` renderer."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class TorchRendererConfig:
+    """Options of :class:`TorchRenderer` (pure-PyTorch tile-based 3DGS rasterizer).
+
+    Attributes:
+        near, far: Gaussians whose mean depth is outside ``(near, far)`` are culled.
+        eps2d: low-pass filter added to the diagonal of every 2D covariance (pixels^2).
+        antialiased: multiply opacities by ``sqrt(det(S) / det(S + eps2d I))`` (gsplat/Mip-Splatting
+            "antialiased" mode); off reproduces the original 3DGS rasterizer.
+        sh_degree: SH bands used for colour; -1 = all bands the scene has.
+        tile_size: tile edge in pixels; each (tile, Gaussian) pair evaluates ``tile_size^2`` pixels.
+        chunk_elements: (tile, Gaussian) x pixel evaluations per chunk; bounds peak memory.
+        cull_chunk: Gaussians per chunk of the first (cheap, gradient-free) culling pass.
+    """
+
+    name: str = "torch"
+    near: float = 0.01
+    far: float = 1e10
+    eps2d: float = 0.3
+    antialiased: bool = False
+    sh_degree: int = -1
+    tile_size: int = 8
+    chunk_elements: int = 4_000_000
+    cull_chunk: int = 1_000_000

@@ -1,0 +1,194 @@
+"""Frustum culling and EWA projection of 3D Gaussians to screen-space ellipses.
+
+Two passes, so that the cost scales with the *visible* Gaussians and not with the map size:
+
+1. :func:`cull` — gradient-free, a few flops per Gaussian and pose, with a conservative screen
+   radius bound; keeps the (pose, Gaussian) pairs that may touch the image.
+2. :func:`project` — the differentiable 3DGS projection of the surviving pairs (cov2d = J W S W^T J^T
+   with the x/z, y/z clamp, low-pass, opacity-tightened extents) and the exact culling.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from lsgsfw.geometry import quat_to_rotmat
+
+from .sh import sh_to_color
+
+ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
+EXTENT_MAX_SIGMA = math.sqrt(2.0 * math.log(255.0))  # extent where opacity 1 falls to 1/255 (3.33 sigma)
+
+
+@dataclass
+class Intrinsics:
+    """Pinhole intrinsics and the clamp limits of x/z, y/z used in the projection Jacobian."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    @property
+    def limits(self) -> tuple[float, float, float, float]:
+        """(x/z max, x/z min, y/z max, y/z min): 1.3x the half-FOV, accounting for the principal point."""
+        tan_fovx = 0.5 * self.width / self.fx
+        tan_fovy = 0.5 * self.height / self.fy
+        return (
+            (self.width - self.cx) / self.fx + 0.3 * tan_fovx,
+            -(self.cx / self.fx + 0.3 * tan_fovx),
+            (self.height - self.cy) / self.fy + 0.3 * tan_fovy,
+            -(self.cy / self.fy + 0.3 * tan_fovy),
+        )
+
+
+@dataclass
+class ProjectedGaussians:
+    """Screen-space Gaussians, one row per visible (pose, Gaussian) pair ``M``.
+
+    Attributes:
+        pose_index, gaussian_index: ``[M]`` long.
+        means2d: ``[M, 2]`` pixel coordinates of the projected means.
+        conics: ``[M, 3]`` (a, b, c) of the inverse 2D covariance [[a, b], [b, c]].
+        depths: ``[M]`` camera z of the means.
+        opacities: ``[M]`` (times the antialiasing compensation when enabled).
+        colors: ``[M, 3]`` SH colour seen from the pose's camera centre.
+        extents: ``[M, 2]`` half sizes in pixels of the box where alpha >= 1/255 (no gradient).
+    """
+
+    pose_index: torch.Tensor
+    gaussian_index: torch.Tensor
+    means2d: torch.Tensor
+    conics: torch.Tensor
+    depths: torch.Tensor
+    opacities: torch.Tensor
+    colors: torch.Tensor
+    extents: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.depths.shape[0])
+
+
+@torch.no_grad()
+def cull(
+    means: torch.Tensor,  # [N, 3]
+    scales: torch.Tensor,  # [N, 3]
+    opacities: torch.Tensor,  # [N]
+    cam_from_world: torch.Tensor,  # [B, 4, 4]
+    intr: Intrinsics,
+    near: float,
+    far: float,
+    eps2d: float,
+    chunk: int,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(pose_index, gaussian_index) ``[M0]`` of pairs that may be visible (a superset of the visible ones).
+
+    The screen half-extent of a Gaussian is at most ``3.33 (|J_row| max_scale + sqrt(eps2d))`` with
+    ``|J_row| <= f / z * sqrt(1 + lim^2)``, so pairs whose centre is farther than that outside the
+    image cannot touch it.
+    """
+    R = cam_from_world[:, :3, :3].to(means.dtype)  # [B, 3, 3]
+    t = cam_from_world[:, :3, 3].to(means.dtype)  # [B, 3]
+    lx_max, lx_min, ly_max, ly_min = intr.limits
+    gain_x = intr.fx * math.sqrt(1.0 + max(lx_max, -lx_min) ** 2)
+    gain_y = intr.fy * math.sqrt(1.0 + max(ly_max, -ly_min) ** 2)
+    pose_idx, gauss_idx = [], []
+    for start in range(0, means.shape[0], chunk):
+        m = means[start : start + chunk]
+        p = torch.einsum("bij,nj->bni", R, m) + t[:, None, :]  # [B, n, 3]
+        z = p[..., 2]
+        ok = (z > near) & (z < far) & (opacities[start : start + chunk] >= ALPHA_MIN)[None]
+        zs = torch.where(ok, z, torch.ones_like(z))
+        max_scale = scales[start : start + chunk].amax(-1)[None]  # [1, n]
+        slack = EXTENT_MAX_SIGMA * math.sqrt(eps2d) + 1.0
+        rx = EXTENT_MAX_SIGMA * gain_x * max_scale / zs + slack
+        ry = EXTENT_MAX_SIGMA * gain_y * max_scale / zs + slack
+        u = intr.fx * p[..., 0] / zs + intr.cx
+        v = intr.fy * p[..., 1] / zs + intr.cy
+        ok &= (u + rx > 0) & (u - rx < intr.width) & (v + ry > 0) & (v - ry < intr.height)
+        b, n = ok.nonzero(as_tuple=True)
+        pose_idx.append(b)
+        gauss_idx.append(n + start)
+    if not pose_idx:
+        empty = torch.zeros(0, dtype=torch.long, device=means.device)
+        return empty, empty
+    return torch.cat(pose_idx), torch.cat(gauss_idx)
+
+
+def project(
+    means: torch.Tensor,  # [N, 3]
+    quats: torch.Tensor,  # [N, 4]
+    scales: torch.Tensor,  # [N, 3]
+    opacities: torch.Tensor,  # [N]
+    sh: torch.Tensor,  # [N, K, 3]
+    cam_from_world: torch.Tensor,  # [B, 4, 4]
+    intr: Intrinsics,
+    pose_index: torch.Tensor,  # [M0]
+    gaussian_index: torch.Tensor,  # [M0]
+    near: float,
+    far: float,
+    eps2d: float,
+    antialiased: bool,
+) -> ProjectedGaussians:
+    """Differentiable projection of the candidate pairs; drops those that do not touch the image."""
+    R = cam_from_world[pose_index, :3, :3]  # [M, 3, 3]
+    t = cam_from_world[pose_index, :3, 3]  # [M, 3]
+    mean = means[gaussian_index]  # [M, 3]
+    p = (R @ mean[:, :, None])[..., 0] + t  # [M, 3] camera coordinates
+    x, y, z = p.unbind(-1)
+    in_depth = (z > near) & (z < far)
+    z = torch.where(in_depth, z, torch.ones_like(z))  # keeps gradients finite for rows dropped below
+    lx_max, lx_min, ly_max, ly_min = intr.limits
+    tx = z * (x / z).clamp(lx_min, lx_max)
+    ty = z * (y / z).clamp(ly_min, ly_max)
+    zero = torch.zeros_like(z)
+    J = torch.stack(
+        [intr.fx / z, zero, -intr.fx * tx / (z * z), zero, intr.fy / z, -intr.fy * ty / (z * z)], -1
+    ).reshape(-1, 2, 3)  # [M, 2, 3]
+    rot = quat_to_rotmat(quats[gaussian_index])  # [M, 3, 3]
+    RS = rot * scales[gaussian_index][:, None, :]  # [M, 3, 3] columns scaled
+    JW = J @ R  # [M, 2, 3]
+    A = JW @ RS  # [M, 2, 3]; cov2d = A A^T
+    cov_xx = (A[:, 0] * A[:, 0]).sum(-1)
+    cov_xy = (A[:, 0] * A[:, 1]).sum(-1)
+    cov_yy = (A[:, 1] * A[:, 1]).sum(-1)
+    det_raw = cov_xx * cov_yy - cov_xy * cov_xy
+    cov_xx = cov_xx + eps2d
+    cov_yy = cov_yy + eps2d
+    det = cov_xx * cov_yy - cov_xy * cov_xy
+    ok_det = det > 0
+    det_safe = torch.where(ok_det, det, torch.ones_like(det))
+    conics = torch.stack([cov_yy / det_safe, -cov_xy / det_safe, cov_xx / det_safe], -1)  # [M, 3]
+    opac = opacities[gaussian_index]
+    if antialiased:
+        opac = opac * (det_raw / det_safe).clamp_min(0.0).sqrt()
+    u = intr.fx * x / z + intr.cx
+    v = intr.fy * y / z + intr.cy
+    with torch.no_grad():
+        # alpha >= 1/255 inside the ellipse d^T S^-1 d <= 2 log(255 o); its bounding box:
+        r2 = 2.0 * torch.log((opac * 255.0).clamp_min(1.0))
+        ext_x = (r2 * cov_xx.clamp_min(0)).sqrt()
+        ext_y = (r2 * cov_yy.clamp_min(0)).sqrt()
+        visible = (
+            in_depth & ok_det & (opac >= ALPHA_MIN)
+            & (u + ext_x >= 0.5) & (u - ext_x <= intr.width - 0.5)
+            & (v + ext_y >= 0.5) & (v - ext_y <= intr.height - 0.5)
+        )
+        keep = visible.nonzero()[:, 0]
+    centers = -(R[keep].transpose(1, 2) @ t[keep][:, :, None])[..., 0]  # [M, 3] camera centres
+    colors = sh_to_color(sh[gaussian_index[keep]], mean[keep] - centers)
+    return ProjectedGaussians(
+        pose_index=pose_index[keep],
+        gaussian_index=gaussian_index[keep],
+        means2d=torch.stack([u, v], -1)[keep],
+        conics=conics[keep],
+        depths=z[keep],
+        opacities=opac[keep],
+        colors=colors,
+        extents=torch.stack([ext_x, ext_y], -1)[keep],
+    )

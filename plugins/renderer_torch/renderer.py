@@ -1,0 +1,81 @@
+"""TorchRenderer: the pure-PyTorch implementation of the Renderer interface."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+
+from lsgsfw.interfaces import Renderer
+from lsgsfw.types import Camera, GaussianScene, RenderOutput
+
+from .config import TorchRendererConfig
+from .projection import Intrinsics, ProjectedGaussians, cull, project
+from .rasterize import rasterize
+
+
+def _as_config(cfg: Any) -> TorchRendererConfig:
+    if cfg is None:
+        return TorchRendererConfig()
+    if isinstance(cfg, TorchRendererConfig):
+        return cfg
+    merged = OmegaConf.merge(OmegaConf.structured(TorchRendererConfig), cfg)
+    return OmegaConf.to_object(merged)
+
+
+class TorchRenderer(Renderer):
+    """Tile-based differentiable 3DGS rasterizer (gsplat/Inria conventions) in plain PyTorch.
+
+    Renders on the scene's device and dtype; gradients flow to ``cam_from_world``, the Gaussian
+    parameters and ``background``. See :class:`TorchRendererConfig` for the options.
+    """
+
+    def __init__(self, cfg: Any = None) -> None:
+        self.cfg = _as_config(cfg)
+        if self.cfg.tile_size <= 0 or self.cfg.chunk_elements <= 0 or self.cfg.cull_chunk <= 0:
+            raise ValueError(f"TorchRendererConfig: tile_size, chunk_elements and cull_chunk must be positive, got {self.cfg}")
+        if self.cfg.near <= 0 or self.cfg.far <= self.cfg.near:
+            raise ValueError(f"TorchRendererConfig: need 0 < near < far, got near={self.cfg.near} far={self.cfg.far}")
+
+    def project(self, scene: GaussianScene, camera: Camera, cam_from_world: torch.Tensor) -> ProjectedGaussians:
+        """Culling and projection of ``scene`` for poses ``[B, 4, 4]`` (the first half of :meth:`render`)."""
+        cfg = self.cfg
+        if cfg.sh_degree >= 0:
+            scene = scene.with_sh_degree(cfg.sh_degree)
+        intr = Intrinsics(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height)
+        poses = cam_from_world.to(device=scene.device, dtype=scene.dtype)
+        pose_idx, gauss_idx = cull(
+            scene.means.detach(), scene.scales.detach(), scene.opacities.detach(), poses.detach(), intr,
+            cfg.near, cfg.far, cfg.eps2d, cfg.cull_chunk,
+        )
+        return project(
+            scene.means, scene.quats, scene.scales, scene.opacities, scene.sh, poses, intr, pose_idx, gauss_idx,
+            cfg.near, cfg.far, cfg.eps2d, cfg.antialiased,
+        )
+
+    def render(
+        self,
+        scene: GaussianScene,
+        camera: Camera,
+        cam_from_world: torch.Tensor,
+        background: torch.Tensor | None = None,
+    ) -> RenderOutput:
+        if cam_from_world.shape[-2:] != (4, 4):
+            raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
+        batch_shape = cam_from_world.shape[:-2]
+        poses = cam_from_world.reshape(-1, 4, 4)
+        if background is None:
+            background = torch.zeros(3, dtype=scene.dtype, device=scene.device)
+        background = torch.as_tensor(background).to(device=scene.device, dtype=scene.dtype).reshape(3)
+        proj = self.project(scene, camera, poses)
+        rgb, depth, alpha = rasterize(
+            proj, poses.shape[0], camera.width, camera.height, background, self.cfg.tile_size, self.cfg.chunk_elements
+        )
+        H, W = camera.height, camera.width
+        return RenderOutput(
+            rgb=rgb.reshape(*batch_shape, H, W, 3),
+            depth=depth.reshape(*batch_shape, H, W),
+            alpha=alpha.reshape(*batch_shape, H, W),
+            num_visible=len(proj),
+        )
