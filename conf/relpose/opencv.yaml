@@ -1,0 +1,4 @@
+# Classical relative pose: SIFT, ratio test, essential matrix (USAC MAGSAC), recoverPose; no weights.
+defaults:
+  - opencv_schema
+  - _self_
