@@ -1,0 +1,146 @@
+"""``lsgsfw report RUN_DIR [RUN_DIR ...] [--out DIR]``: summaries and reports of runs.
+
+* One run folder: (re)write its ``summary.json`` and ``report.md`` (with plots), in the folder or in
+  ``--out``.
+* Several run folders, or a sweep folder (Hydra multirun: ``<n>_<overrides>/`` jobs): one comparison
+  table, one row per run, labelled by the overrides that differ; shards of one run are merged. It is
+  written as ``report.md`` + ``comparison.json`` to ``--out``, or to the sweep folder when a single
+  folder was given; the tables are also printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..eval.compare import RunGroup, collect_runs
+from ..eval.records import to_json_line
+from ..eval.report import comparison_tables, write_comparison_report, write_report
+from ..eval.summary import DEFAULT_PASS_THRESHOLD, DEFAULT_THRESHOLDS, summarize
+from ..eval.tables import phase_median_table, phase_recall_table
+
+SUMMARY_FILE = "summary.json"
+COMPARISON_FILE = "comparison.json"
+DATABASE_CENTERS_FILE = "database_centers.npy"
+
+
+def _eval_settings(config: dict | None) -> tuple[list, list]:
+    """Recall thresholds and pass threshold from the run's ``eval`` config, else the defaults."""
+    eval_cfg = (config or {}).get("eval") or {}
+    thresholds = eval_cfg.get("thresholds", DEFAULT_THRESHOLDS)
+    pass_threshold = eval_cfg.get("pass_threshold", DEFAULT_PASS_THRESHOLD)
+    try:
+        thresholds = [[float(a), float(b)] for a, b in thresholds]
+        pass_threshold = [float(pass_threshold[0]), float(pass_threshold[1])]
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"eval.thresholds / eval.pass_threshold of the run config are not number pairs: {error}") from error
+    return thresholds, pass_threshold
+
+
+def _unit(config: dict | None) -> str:
+    """Translation unit for the tables: metres unless the dataset says otherwise."""
+    dataset = (config or {}).get("dataset") or {}
+    unit = dataset.get("unit")
+    return unit if isinstance(unit, str) and unit else "m"
+
+
+def write_json_atomic(path: Path, payload) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(json.loads(to_json_line(payload)), indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def load_database_centers(run_dir: Path) -> np.ndarray | None:
+    path = run_dir / DATABASE_CENTERS_FILE
+    if not path.is_file():
+        return None
+    centers = np.load(path)
+    if centers.ndim != 2 or centers.shape[1] != 3:
+        raise ValueError(f"{path}: expected database camera centres [N, 3], got shape {centers.shape}")
+    return centers
+
+
+def report_group(group: RunGroup, out_dir: Path | None = None) -> tuple[dict, Path]:
+    """Summarize one run (or merged shards) and write summary.json + report.md; returns (summary, report)."""
+    run_dir = group.folders[0].path
+    target = Path(out_dir) if out_dir is not None else run_dir
+    target.mkdir(parents=True, exist_ok=True)
+    thresholds, pass_threshold = _eval_settings(group.config)
+    summary = summarize(group.records, thresholds, pass_threshold)
+    write_json_atomic(target / SUMMARY_FILE, summary)
+    report = write_report(
+        target,
+        group.records,
+        summary,
+        database_centers=load_database_centers(run_dir),
+        unit=_unit(group.config),
+        split_dir=run_dir / "split",
+        title=run_dir.name if len(group.folders) == 1 else f"{run_dir.name} (+{len(group.folders) - 1} shards)",
+    )
+    return summary, report
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lsgsfw report",
+        description="Write summary.json + report.md of a run, or one comparison table of several runs / a sweep folder.",
+    )
+    parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run folder(s) or sweep folder(s)")
+    parser.add_argument("--out", type=Path, default=None, help="write the report(s) here instead")
+    return parser
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        groups = collect_runs(args.run_dirs)
+    except (FileNotFoundError, ValueError) as error:
+        print(f"lsgsfw report: {error}", file=sys.stderr)
+        return 2
+
+    if len(groups) == 1:
+        group = groups[0]
+        out_dir = args.out
+        if out_dir is None and len(group.folders) > 1:  # merged shards: report next to them, not in one shard
+            out_dir = Path(os.path.commonpath([str(f.path) for f in group.folders]))
+        summary, report = report_group(group, out_dir)
+        unit = _unit(group.config)
+        if summary["phases"]:
+            print(phase_recall_table(summary, unit))
+            print(phase_median_table(summary, unit))
+        print(f"wrote {report} and {report.with_name(SUMMARY_FILE)}")
+        return 0
+
+    rows = []
+    for group in groups:
+        thresholds, pass_threshold = _eval_settings(group.config)
+        missing = [f.path.name for f in group.folders if not f.has_results]
+        rows.append(
+            {
+                "method": group.method,
+                "scene": group.scene,
+                "run_dirs": [str(f.path) for f in group.folders],
+                "summary": summarize(group.records, thresholds, pass_threshold),
+                "note": f"no results.jsonl in {', '.join(missing)}: the job failed before its first query" if missing else None,
+            }
+        )
+    thresholds, _ = _eval_settings(groups[0].config)
+    unit = _unit(groups[0].config)
+    print(comparison_tables(rows, thresholds, unit))
+    out_dir = args.out
+    if out_dir is None and len(args.run_dirs) == 1:
+        out_dir = args.run_dirs[0]
+    if out_dir is not None:
+        report = write_comparison_report(out_dir, rows, thresholds, unit, title=f"Comparison of {len(rows)} runs")
+        write_json_atomic(Path(out_dir) / COMPARISON_FILE, {"thresholds": thresholds, "rows": rows})
+        print(f"wrote {report} and {Path(out_dir) / COMPARISON_FILE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
