@@ -30,6 +30,7 @@ from .tables import (
 REPORT_FILE = "report.md"
 PLOTS_DIR = "plots"
 SPLIT_DIR = "split"
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
 
 COUNTING_NOTE = (
     "Recall and pass rates are over all scored queries (with ground truth, or failed); "
@@ -39,8 +40,9 @@ COUNTING_NOTE = (
 
 
 def _safe_name(name: str) -> str:
-    """A file name for a query name (``seq/img 01.jpg`` -> ``seq_img_01.jpg``)."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "query"
+    """A file stem for a query name (``seq/img 01.jpg`` -> ``seq_img_01``)."""
+    stem = str(Path(name).with_suffix("")) if Path(name).suffix.lower() in IMAGE_SUFFIXES else name
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", stem).strip("_") or "query"
 
 
 def _link(target: Path, start: Path) -> str:
