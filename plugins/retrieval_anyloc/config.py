@@ -1,0 +1,40 @@
+"""Config schema of the AnyLoc retriever (Phase 1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+
+@dataclass
+class AnyLocRetrieverConfig:
+    """AnyLoc-style retrieval: dense local descriptors -> VLAD (or GeM) -> cosine top-k.
+
+    The default backbone, ``dense_sift`` (DenseVLAD), needs no weights. ``dinov2`` is AnyLoc's
+    backbone and needs an official checkpoint file (``dinov2_checkpoint``).
+    """
+
+    name: str = "anyloc"
+    backbone: str = "dense_sift"  # dense_sift | dinov2
+    aggregation: str = "vlad"  # vlad | gem
+    num_clusters: int = 32  # VLAD vocabulary size
+    vocabulary_path: Optional[str] = None  # AnyLoc c_centers.pt [C, D]; null: k-means on the database
+    kmeans_iterations: int = 50
+    kmeans_max_descriptors: int = 200_000  # subsample of the database's descriptors used by k-means
+    gem_p: float = 3.0
+    top_k: int = 3  # hits kept per source (real / rendered)
+    db_augmentation: bool = True  # render views at midpoints of consecutive database poses
+    image_size: int = 320  # long side images are resized to before description; 0 keeps the size
+    # dense_sift backbone (DenseVLAD: RootSIFT on a dense grid at several scales)
+    sift_bin_sizes: list[int] = field(default_factory=lambda: [4, 6])  # spatial bin size per scale, pixels
+    sift_stride: int = 4  # grid step in pixels
+    sift_min_contrast: float = 0.005  # windows with a lower mean gradient magnitude are dropped
+    # dinov2 backbone
+    dinov2_model: str = "vitg"  # vits | vitb | vitl | vitg (patch 14)
+    dinov2_layer: Optional[int] = None  # 0-based block; null: AnyLoc's (vitg 31, vitl 20, vitb/vits 10)
+    dinov2_facet: str = "value"  # value | key | query | token
+    dinov2_checkpoint: Optional[str] = None  # path of dinov2_vit{s,b,l,g}14_pretrain.pth
+    device: str = "cpu"
+    search_backend: str = "torch"  # torch | faiss | auto (faiss when importable)
+    cache: bool = True  # cache database descriptors under the cache_dir given to build()
+    seed: int = 0  # k-means initialisation and descriptor subsampling
