@@ -116,6 +116,10 @@ def main(argv: list[str]) -> int:
         print(f"wrote {report} and {report.with_name(SUMMARY_FILE)}")
         return 0
 
+    out_dir = args.out
+    if out_dir is None and len(args.run_dirs) == 1:
+        out_dir = args.run_dirs[0]
+    base = Path(out_dir) if out_dir is not None else Path.cwd()
     rows = []
     for group in groups:
         thresholds, pass_threshold = _eval_settings(group.config)
@@ -124,7 +128,7 @@ def main(argv: list[str]) -> int:
             {
                 "method": group.method,
                 "scene": group.scene,
-                "run_dirs": [str(f.path) for f in group.folders],
+                "run_dirs": [os.path.relpath(f.path, base) for f in group.folders],
                 "summary": summarize(group.records, thresholds, pass_threshold),
                 "note": f"no results.jsonl in {', '.join(missing)}: the job failed before its first query" if missing else None,
             }
@@ -132,9 +136,6 @@ def main(argv: list[str]) -> int:
     thresholds, _ = _eval_settings(groups[0].config)
     unit = _unit(groups[0].config)
     print(comparison_tables(rows, thresholds, unit))
-    out_dir = args.out
-    if out_dir is None and len(args.run_dirs) == 1:
-        out_dir = args.run_dirs[0]
     if out_dir is not None:
         report = write_comparison_report(out_dir, rows, thresholds, unit, title=f"Comparison of {len(rows)} runs")
         write_json_atomic(Path(out_dir) / COMPARISON_FILE, {"thresholds": thresholds, "rows": rows})

@@ -159,11 +159,13 @@ def _differing(mappings: list[dict[str, str]]) -> list[str]:
     return [k for k in keys if len({m.get(k) for m in mappings}) > 1]
 
 
-def _scene_name(config: dict | None) -> str:
+def _scene_name(config: dict | None, overrides: dict[str, str] | None = None) -> str:
+    """``synthetic_uav/tiny`` from the config's dataset, else the dataset overrides, else ``scene``."""
     dataset = (config or {}).get("dataset") or {}
     name = dataset.get("name")
     if not name:
-        return "scene"
+        given = [f"{k}={v}" for k, v in (overrides or {}).items() if _is_dataset_key(k)]
+        return ", ".join(given) or "scene"
     for detail_key in ("preset", "root"):
         detail = dataset.get(detail_key)
         if isinstance(detail, str) and detail and "${" not in detail:
@@ -185,7 +187,7 @@ def label_groups(groups: list[RunGroup]) -> list[RunGroup]:
         settings = None
     if settings is None or len(groups) == 1:
         for group in groups:
-            group.scene = _scene_name(group.config)
+            group.scene = _scene_name(group.config, group.overrides)
             group.method = group.folders[0].path.name if settings is None else (
                 ", ".join(f"{k}={v}" for k, v in settings[0].items()) or "(defaults)"
             )
@@ -195,7 +197,7 @@ def label_groups(groups: list[RunGroup]) -> list[RunGroup]:
     method_keys = [k for k in differing if not _is_dataset_key(k)]
     for group, setting in zip(groups, settings):
         scene = ", ".join(f"{k}={setting[k]}" for k in scene_keys if k in setting)
-        group.scene = scene or _scene_name(group.config)
+        group.scene = scene or _scene_name(group.config, group.overrides)
         method = ", ".join(f"{k}={setting[k]}" for k in method_keys if k in setting)
         group.method = method or "(defaults)"
     # same label twice (e.g. only the folder differs): make them distinguishable
