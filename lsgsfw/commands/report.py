@@ -29,16 +29,30 @@ COMPARISON_FILE = "comparison.json"
 DATABASE_CENTERS_FILE = "database_centers.npy"
 
 
-def _eval_settings(config: dict | None) -> tuple[list, list]:
-    """Recall thresholds and pass threshold from the run's ``eval`` config, else the defaults."""
+def _eval_settings(config: dict | None, run_dir: Path | None = None) -> tuple[list, list]:
+    """Recall thresholds and pass threshold of a run, else the defaults.
+
+    Looked up in the run config's ``eval`` node, then Hydra's ``.hydra/config.yaml`` (the pipeline's
+    ``run_config.yaml`` leaves ``eval`` out: it does not change results), then an existing summary.json.
+    """
     eval_cfg = (config or {}).get("eval") or {}
+    if not eval_cfg and run_dir is not None:
+        hydra_config = run_dir / ".hydra" / "config.yaml"
+        if hydra_config.is_file():
+            from omegaconf import OmegaConf
+
+            eval_cfg = (OmegaConf.to_container(OmegaConf.load(hydra_config), resolve=False) or {}).get("eval") or {}
+        elif (run_dir / SUMMARY_FILE).is_file():
+            previous = json.loads((run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))
+            eval_cfg = {k: previous[k] for k in ("thresholds", "pass_threshold") if previous.get(k)}
     thresholds = eval_cfg.get("thresholds", DEFAULT_THRESHOLDS)
     pass_threshold = eval_cfg.get("pass_threshold", DEFAULT_PASS_THRESHOLD)
     try:
         thresholds = [[float(a), float(b)] for a, b in thresholds]
         pass_threshold = [float(pass_threshold[0]), float(pass_threshold[1])]
     except (TypeError, ValueError) as error:
-        raise ValueError(f"eval.thresholds / eval.pass_threshold of the run config are not number pairs: {error}") from error
+        where = run_dir if run_dir is not None else "the run config"
+        raise ValueError(f"{where}: eval.thresholds / eval.pass_threshold are not number pairs: {error}") from error
     return thresholds, pass_threshold
 
 
@@ -70,7 +84,7 @@ def report_group(group: RunGroup, out_dir: Path | None = None) -> tuple[dict, Pa
     run_dir = group.folders[0].path
     target = Path(out_dir) if out_dir is not None else run_dir
     target.mkdir(parents=True, exist_ok=True)
-    thresholds, pass_threshold = _eval_settings(group.config)
+    thresholds, pass_threshold = _eval_settings(group.config, run_dir)
     summary = summarize(group.records, thresholds, pass_threshold)
     write_json_atomic(target / SUMMARY_FILE, summary)
     report = write_report(
@@ -122,7 +136,7 @@ def main(argv: list[str]) -> int:
     base = Path(out_dir) if out_dir is not None else Path.cwd()
     rows = []
     for group in groups:
-        thresholds, pass_threshold = _eval_settings(group.config)
+        thresholds, pass_threshold = _eval_settings(group.config, group.folders[0].path)
         missing = [f.path.name for f in group.folders if not f.has_results]
         rows.append(
             {
@@ -133,7 +147,7 @@ def main(argv: list[str]) -> int:
                 "note": f"no results.jsonl in {', '.join(missing)}: the job failed before its first query" if missing else None,
             }
         )
-    thresholds, _ = _eval_settings(groups[0].config)
+    thresholds, _ = _eval_settings(groups[0].config, groups[0].folders[0].path)
     unit = _unit(groups[0].config)
     print(comparison_tables(rows, thresholds, unit))
     if out_dir is not None:

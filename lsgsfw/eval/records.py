@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 RESULTS_FILE = "results.jsonl"
-CONFIG_FILES = ("config.yaml", ".hydra/config.yaml")  # the pipeline's copy first, then Hydra's
+# the pipeline's copy of the result-determining config first, then Hydra's full job config
+CONFIG_FILES = ("run_config.yaml", "config.yaml", ".hydra/config.yaml")
 
 
 def _json_default(value: Any) -> Any:
@@ -97,6 +98,12 @@ def read_records(path: str | Path) -> list[dict]:
             continue
         by_name[record["name"]] = record
     return list(by_name.values())
+
+
+def load_records(path: str | Path) -> list[dict]:
+    """:func:`read_records`, but an empty list when the file does not exist yet (a fresh run)."""
+    path = Path(path)
+    return read_records(path) if path.exists() else []
 
 
 def write_records(path: str | Path, records: list[dict]) -> None:
@@ -208,6 +215,6 @@ def load_run(run_dir: str | Path) -> tuple[list[dict], dict | None]:
 
 
 __all__ = [
-    "RESULTS_FILE", "append_record", "make_record", "read_records", "write_records", "to_json_line",
+    "RESULTS_FILE", "append_record", "make_record", "read_records", "load_records", "write_records", "to_json_line",
     "load_config", "load_overrides", "load_run",
 ]

@@ -183,3 +183,13 @@ def test_single_run_report_rewrites_summary_and_report(tmp_path, capsys):
 def test_report_on_a_folder_without_runs_fails_clearly(tmp_path, capsys):
     assert report_main([str(tmp_path)]) == 2
     assert "no run folder" in capsys.readouterr().err
+
+
+def test_thresholds_from_hydra_config_when_run_config_has_no_eval(tmp_path):
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    (run / "run_config.yaml").write_text("seed: 0\n")
+    (run / ".hydra" / "config.yaml").write_text("eval:\n  thresholds: [[5, 50]]\n  pass_threshold: [1, 1]\n")
+    append_record(run / "results.jsonl", record("a", 0.05, 0.1))
+    assert report_main([str(run)]) == 0
+    assert json.loads((run / "summary.json").read_text())["thresholds"] == [[5.0, 50.0]]

@@ -98,3 +98,14 @@ def test_load_run_without_config_and_missing_results(tmp_path):
     assert load_run(tmp_path)[1] is None
     with pytest.raises(FileNotFoundError, match="results.jsonl"):
         load_run(tmp_path / "nowhere")
+
+
+def test_pipeline_run_config_wins_and_load_records_of_a_fresh_run(tmp_path):
+    from lsgsfw.eval.records import load_records
+
+    assert load_records(tmp_path / "results.jsonl") == []
+    append_record(tmp_path / "results.jsonl", rec("a"))
+    (tmp_path / "config.yaml").write_text("seed: 7\n")
+    (tmp_path / "run_config.yaml").write_text("seed: 8\n")
+    assert load_run(tmp_path)[1] == {"seed": 8}
+    assert [r["name"] for r in load_records(tmp_path / "results.jsonl")] == ["a"]
