@@ -20,7 +20,7 @@ import numpy as np
 
 from ..eval.compare import RunGroup, collect_runs
 from ..eval.records import to_json_line
-from ..eval.report import comparison_tables, write_comparison_report, write_report
+from ..eval.report import overview_table, write_comparison_report, write_report
 from ..eval.summary import DEFAULT_PASS_THRESHOLD, DEFAULT_THRESHOLDS, summarize
 from ..eval.tables import phase_median_table, phase_recall_table
 
@@ -149,7 +149,7 @@ def main(argv: list[str]) -> int:
         )
     thresholds, _ = _eval_settings(groups[0].config, groups[0].folders[0].path)
     unit = _unit(groups[0].config)
-    print(comparison_tables(rows, thresholds, unit))
+    print(overview_table(rows, thresholds, unit))
     if out_dir is not None:
         report = write_comparison_report(out_dir, rows, thresholds, unit, title=f"Comparison of {len(rows)} runs")
         write_json_atomic(Path(out_dir) / COMPARISON_FILE, {"thresholds": thresholds, "rows": rows})

@@ -254,16 +254,34 @@ def comparison_tables(rows: Sequence[dict], thresholds: Sequence[Sequence[float]
     return "\n".join(out)
 
 
+def overview_table(rows: Sequence[dict], thresholds: Sequence[Sequence[float]], unit: str = "m") -> str:
+    """One table, one row per run: final-phase recall (%) per threshold, median errors, counts."""
+    multi_scene = len({row["scene"] for row in rows}) > 1
+    header = ["Method"] + (["Scene"] if multi_scene else []) + [threshold_label(r, c, unit) for r, c in thresholds]
+    header += ["Rot. (°) ↓", f"Trans. ({unit}) ↓", "Queries", "Failed"]
+    table_rows = []
+    for row in rows:
+        summary = row["summary"]
+        phase = summary["phases"].get(summary["final_phase"]) if summary.get("final_phase") else None
+        cells = [escape_cell(row["method"])] + ([escape_cell(row["scene"])] if multi_scene else [])
+        cells += [fmt_percent(recall_of(phase, r, c)) if phase else "–" for r, c in thresholds]
+        cells += [fmt(phase["median_rotation_error_deg"], 4) if phase else "–", fmt(phase["median_center_error"], 4) if phase else "–"]
+        cells += [str(summary["counts"]["total"]), str(summary["counts"]["failed"])]
+        table_rows.append(cells)
+    return markdown_table(header, table_rows, align="l" * (2 if multi_scene else 1) + "r" * (len(header) - (2 if multi_scene else 1)))
+
+
 def write_comparison_report(out_dir: Path, rows: Sequence[dict], thresholds: Sequence[Sequence[float]], unit: str = "m",
                             title: str = "Comparison of runs") -> Path:
     """Write ``out_dir/report.md`` with the comparison tables; returns its path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     text = "\n".join([f"# {escape_cell(title)}", "", COUNTING_NOTE, f"Translation errors are in scene units ({unit}).", "",
+                      "## Overview (final phase)", "", overview_table(rows, thresholds, unit), "",
                       comparison_tables(rows, thresholds, unit)])
     path = out_dir / REPORT_FILE
     _write_text_atomic(path, text)
     return path
 
 
-__all__ = ["write_report", "make_split_image", "comparison_tables", "write_comparison_report", "COUNTING_NOTE"]
+__all__ = ["write_report", "make_split_image", "comparison_tables", "overview_table", "write_comparison_report", "COUNTING_NOTE"]

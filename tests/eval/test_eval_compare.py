@@ -76,7 +76,14 @@ def test_sweep_report_table(sweep, capsys):
     # challenging subset in the mask-table layout: Scene (N) | Method | Rot | Trans
     assert "| dataset.preset=tiny (1) | experiment=paper | 0.5000 | 5.0000 |" in text
     assert "| experiment=no_mask | 3.0000 | 30.0000 |" in text
-    assert "experiment=paper | 100.00" in printed
+    # stdout: one overview table, one row per run
+    printed_rows = [line for line in printed.splitlines() if line.startswith("| experiment=")]
+    assert printed_rows == [
+        "| experiment=paper | 100.00 | 100.00 | 66.67 | 0.0500 | 0.1000 | 3 | 0 |",
+        "| experiment=no_mask | 66.67 | 66.67 | 0.00 | 0.5000 | 5.0000 | 3 | 0 |",
+        "| experiment=phase1_only | 66.67 | 0.00 | 0.00 | 1.5000 | 15.0000 | 3 | 1 |",
+    ]
+    assert "## Overview (final phase)" in text and printed_rows[0] in text
     data = json.loads((sweep / "comparison.json").read_text())
     assert [row["method"] for row in data["rows"]] == ["experiment=paper", "experiment=no_mask", "experiment=phase1_only"]
     assert data["rows"][2]["summary"]["counts"]["failed"] == 1

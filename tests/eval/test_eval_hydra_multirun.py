@@ -47,4 +47,4 @@ def test_report_of_a_real_hydra_sweep_with_shards(tmp_path):
     text = (sweep / "report.md").read_text()
     assert "| mask=laplacian | 100.00 | 100.00 | 50.00 |" in text  # q0, q2 at 0.05°, q1, q3 at 0.1° (not < 0.1)
     assert "| mask=none | 100.00 | 50.00 | 0.00 |" in text  # q1, q3 at exactly 1°: misses at (1°, 10m)
-    assert text.count("| mask=") == 2 + 2 + 2  # one row per run in the recall, median and runs tables
+    assert text.count("| mask=") == 2 * 4  # one row per run in the overview, recall, median and runs tables
