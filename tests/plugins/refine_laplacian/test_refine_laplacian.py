@@ -1,0 +1,123 @@
+"""Plugin-level behaviour of the Laplacian refiner: registration, scale awareness, pyramid, stopping."""
+
+import math
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from lsgsfw.geometry import center_error, rotation_error_deg
+from lsgsfw.plugin import create_plugin_system
+from lsgsfw.testing import MockRenderer
+from lsgsfw.testing.contracts.refiner import plane_refine_case
+from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
+from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner
+
+
+class ScaledWorld(MockRenderer):
+    """The mock plane in a world scaled by ``factor`` (as a COLMAP model in arbitrary units)."""
+
+    def __init__(self, factor: float) -> None:
+        super().__init__()
+        self.factor = factor
+
+    def render(self, scene, camera, cam_from_world, background=None):
+        unscaled = cam_from_world.clone()
+        unscaled[..., :3, 3] = cam_from_world[..., :3, 3] / self.factor
+        out = super().render(scene, camera, unscaled, background)
+        out.depth = out.depth * self.factor
+        return out
+
+
+def scaled_pose(pose, factor):
+    out = pose.clone()
+    out[:3, 3] *= factor
+    return out
+
+
+def test_registered_and_built_from_a_dictconfig():
+    registry = create_plugin_system(store_in_hydra=False).registry
+    refiner = registry.create("refiner", OmegaConf.structured(LaplacianRefinerConfig(iterations=7)))
+    assert isinstance(refiner, LaplacianRefiner) and refiner.cfg.iterations == 7
+
+
+@pytest.mark.parametrize("field,value", [("mask", "sobel"), ("translation_scale", "metres"), ("iterations", 0)])
+def test_bad_settings_are_clear_errors(field, value):
+    with pytest.raises(ValueError, match=field):
+        LaplacianRefiner(LaplacianRefinerConfig(**{field: value}))
+
+
+def test_history_starts_at_the_initial_pose_and_matches_the_losses():
+    case = plane_refine_case()
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=30)).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert torch.allclose(result.pose_history[0], case.init_cam_from_world)
+    assert result.pose_history.shape == (30, 4, 4) and result.stop_reason == "max_iterations"
+    best = result.diagnostics["best_iteration"]
+    assert result.best_loss == float(result.loss_history.min()) == float(result.loss_history[best])
+    assert torch.allclose(result.cam_from_world, result.pose_history[best])
+
+
+def test_one_render_per_iteration_plus_one_per_level():
+    renderer = MockRenderer()
+    case = plane_refine_case(renderer)
+    calls = renderer.calls
+    LaplacianRefiner(LaplacianRefinerConfig(iterations=20, pyramid_levels=2)).refine(case.query, case.camera, case.init_cam_from_world, None, renderer)
+    assert renderer.calls - calls == 20 + 2
+
+
+def test_translation_step_is_scale_aware():
+    """The same problem in a world 50x larger follows the same trajectory, scaled."""
+    cfg = LaplacianRefinerConfig(iterations=40)
+    case = plane_refine_case()
+    base = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    factor = 50.0
+    scaled = LaplacianRefiner(cfg).refine(case.query, case.camera, scaled_pose(case.init_cam_from_world, factor), None, ScaledWorld(factor))
+    assert math.isclose(scaled.diagnostics["depth_scale"], factor * base.diagnostics["depth_scale"], rel_tol=1e-4)
+    rot = rotation_error_deg(scaled.cam_from_world, base.cam_from_world)
+    ctr = center_error(scaled.cam_from_world, scaled_pose(base.cam_from_world, factor)) / factor
+    assert rot < 1e-3 and ctr < 1e-4
+
+
+def test_without_scale_awareness_large_units_do_not_converge():
+    """The ablation that motivates the depth unit: a fixed lr in scene units barely moves a 50x world."""
+    factor = 50.0
+    case = plane_refine_case()
+    init = scaled_pose(case.init_cam_from_world, factor)
+    gt = scaled_pose(case.gt_cam_from_world, factor)
+    aware = LaplacianRefiner(LaplacianRefinerConfig(iterations=60)).refine(case.query, case.camera, init, None, ScaledWorld(factor))
+    fixed = LaplacianRefiner(LaplacianRefinerConfig(iterations=60, translation_scale="none")).refine(case.query, case.camera, init, None, ScaledWorld(factor))
+    assert center_error(aware.cam_from_world, gt) < 0.5 * center_error(fixed.cam_from_world, gt)
+
+
+def test_early_stopping_stops_before_the_last_iteration():
+    case = plane_refine_case()
+    cfg = LaplacianRefinerConfig(iterations=200, early_stopping=True, patience=5, min_delta=0.5)
+    result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert result.stop_reason == "early_stop" and result.pose_history.shape[0] < 200
+
+
+def test_pyramid_levels_run_coarse_to_fine():
+    case = plane_refine_case()
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=21, pyramid_levels=2, refine_scale=1.0)).refine(
+        case.query, case.camera, case.init_cam_from_world, None, MockRenderer()
+    )
+    levels = result.diagnostics["levels"]
+    assert [level["size"] for level in levels] == [[32, 24], [64, 48]]
+    assert [level["iterations"] for level in levels] == [10, 11]
+    assert result.diagnostics["best_iteration"] >= 10  # the best pose comes from the finest level
+
+
+def test_mask_fraction_is_reported():
+    case = plane_refine_case()
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, tau=0.5)).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    level = result.diagnostics["levels"][0]
+    assert 0.3 < level["mask_fraction"] < 0.7 and level["kept_patches"] < level["total_patches"]
+
+
+def test_low_alpha_pixels_are_ignored():
+    """Where the map ends the render is background; those pixels do not enter the loss."""
+    renderer = MockRenderer(extent=1.0)
+    case = plane_refine_case(renderer)
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, mask="none")).refine(case.query, case.camera, case.init_cam_from_world, None, renderer)
+    level = result.diagnostics["levels"][0]
+    assert level["valid_fraction"] < 1.0 and math.isclose(level["mask_fraction"], level["valid_fraction"], rel_tol=1e-6)
