@@ -87,6 +87,26 @@ def plot_pass_rate(curve: dict, path: str | Path, challenging_curve: dict | None
     return path
 
 
+def plot_pass_rate_curves(curves: Sequence[tuple[str, dict]], path: str | Path) -> Path:
+    """Pass rate (%) vs refinement iteration of several runs, one labelled line each."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
+    for label, curve in curves:
+        ax.plot(curve["iterations"], [100 * v for v in curve["pass_rate"]], label=label)
+    first = curves[0][1]
+    ax.set_xlabel("refinement iteration")
+    ax.set_ylabel(f"pass rate (%) at ({first['rotation_deg']:g}°, {first['center']:g})")
+    ax.set_ylim(0, 100)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def camera_centers_of(qvecs: Sequence, tvecs: Sequence) -> np.ndarray:
     """Camera centres ``[N, 3]`` (``-R^T t``) of COLMAP qvec (wxyz) / tvec lists."""
     from ..geometry import quat_to_rotmat
@@ -148,4 +168,4 @@ def plot_top_view(records: list[dict], path: str | Path, database_centers: np.nd
     return path
 
 
-__all__ = ["make_split_image", "save_png", "plot_pass_rate", "plot_top_view", "camera_centers_of"]
+__all__ = ["make_split_image", "save_png", "plot_pass_rate", "plot_pass_rate_curves", "plot_top_view", "camera_centers_of"]

@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .plots import make_split_image, plot_pass_rate, plot_top_view, save_png
+from .plots import make_split_image, plot_pass_rate, plot_pass_rate_curves, plot_top_view, save_png
 from .summary import recall_of, threshold_label
 from .tables import (
     escape_cell,
@@ -279,6 +279,14 @@ def write_comparison_report(out_dir: Path, rows: Sequence[dict], thresholds: Seq
     text = "\n".join([f"# {escape_cell(title)}", "", COUNTING_NOTE, f"Translation errors are in scene units ({unit}).", "",
                       "## Overview (final phase)", "", overview_table(rows, thresholds, unit), "",
                       comparison_tables(rows, thresholds, unit)])
+    curves = [
+        (f"{row['method']} ({row['scene']})" if len({r["scene"] for r in rows}) > 1 else row["method"], row["summary"]["pass_rate_curve"])
+        for row in rows
+        if row["summary"].get("pass_rate_curve")
+    ]
+    if curves:
+        png = plot_pass_rate_curves(curves, out_dir / PLOTS_DIR / "pass_rate.png")
+        text += f"\n## Pass rate vs refinement iteration\n\n![pass rate vs iteration]({_link(png, out_dir)})\n"
     path = out_dir / REPORT_FILE
     _write_text_atomic(path, text)
     return path

@@ -84,9 +84,21 @@ def test_sweep_report_table(sweep, capsys):
         "| experiment=phase1_only | 66.67 | 0.00 | 0.00 | 1.5000 | 15.0000 | 3 | 1 |",
     ]
     assert "## Overview (final phase)" in text and printed_rows[0] in text
+    assert "pass rate vs iteration" not in text  # no refine_history in these records
     data = json.loads((sweep / "comparison.json").read_text())
     assert [row["method"] for row in data["rows"]] == ["experiment=paper", "experiment=no_mask", "experiment=phase1_only"]
     assert data["rows"][2]["summary"]["counts"]["failed"] == 1
+
+
+def test_sweep_report_plots_pass_rate_curves(tmp_path):
+    root = tmp_path / "sweep"
+    for num, mask in enumerate(("laplacian", "none")):
+        r = record("a", 0.05, 0.1)
+        r["refine_history"] = {"rotation_error_deg": [1.0, 0.05], "center_error": [1.0, 0.1 if mask == "laplacian" else 1.0]}
+        make_job(root, num, [f"refiner.mask={mask}"], [r])
+    assert report_main([str(root)]) == 0
+    assert (root / "plots" / "pass_rate.png").is_file()
+    assert "(plots/pass_rate.png)" in (root / "report.md").read_text()
 
 
 def test_two_factor_sweep_labels(tmp_path):
