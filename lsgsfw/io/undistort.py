@@ -3,9 +3,11 @@
 Choice of the new intrinsics: by default ``cv2.getOptimalNewCameraMatrix`` with ``alpha=0``, at the
 same image size, i.e. the undistorted image is cropped to the region where every pixel has a
 source pixel. The photometric search and refinement compare *every* query pixel with a render,
-so black borders (what keeping K gives for barrel distortion) would bias the loss. This is what
-COLMAP's ``image_undistorter`` does with its default ``blank_pixels=0``. ``keep_K=True`` keeps the
-original K instead (the output then has invalid, black pixels at the border).
+so black borders without image content would bias the loss. This is what COLMAP's
+``image_undistorter`` does with its default ``blank_pixels=0``. For barrel distortion the new focal
+length is a little shorter (the valid region is larger than the frame), for pincushion longer.
+``keep_K=True`` keeps the original K instead (with pincushion distortion the output then has
+black pixels at the border; with barrel distortion some source pixels fall outside the frame).
 
 OpenCV puts pixel centres at integer coordinates, COLMAP and lsgsfw at +0.5: K is shifted by
 0.5 px on the way into OpenCV and back.
