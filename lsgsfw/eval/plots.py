@@ -149,10 +149,15 @@ def plot_top_view(records: list[dict], path: str | Path, database_centers: np.nd
             if estimated:
                 entries = [r["phases"][phase] for r in estimated]
                 est = camera_centers_of([e["qvec"] for e in entries], [e["tvec"] for e in entries])
-                for record, center in zip(estimated, est):
-                    gt_center = gt_by_name.get(record["name"])
-                    if gt_center is not None:
-                        ax.plot([gt_center[0], center[0]], [gt_center[1], center[1]], c="tab:red", lw=0.8)
+                segments = [
+                    [gt_by_name[record["name"]][:2], center[:2]]
+                    for record, center in zip(estimated, est)
+                    if record["name"] in gt_by_name
+                ]
+                if segments:  # one collection: thousands of error lines stay fast
+                    from matplotlib.collections import LineCollection
+
+                    ax.add_collection(LineCollection(segments, colors="tab:red", linewidths=0.8))
                 ax.scatter(est[:, 0], est[:, 1], s=14, c="tab:red", marker="x", label="estimate")
             ax.set_title(PHASE_NAMES.get(phase, f"Phase {phase}"))
         ax.set_xlabel("x")

@@ -14,6 +14,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 RESULTS_FILE = "results.jsonl"
 # the pipeline's copy of the result-determining config first, then Hydra's full job config
 CONFIG_FILES = ("run_config.yaml", "config.yaml", ".hydra/config.yaml")
@@ -140,8 +142,8 @@ def make_record(
     from .metrics import pose_errors
     import torch
 
-    def as_tensor(pose):
-        return torch.as_tensor(pose.tolist() if hasattr(pose, "tolist") and not torch.is_tensor(pose) else pose).double()
+    def as_tensor(pose) -> torch.Tensor:  # [4, 4] float64 from a tensor, array or nested list
+        return pose.detach().double() if torch.is_tensor(pose) else torch.as_tensor(np.asarray(pose, dtype=np.float64))
 
     gt = None if gt_cam_from_world is None else as_tensor(gt_cam_from_world)
     phases = {}
