@@ -196,7 +196,10 @@ def load_overrides(run_dir: str | Path) -> list[str] | None:
     path = Path(run_dir) / ".hydra" / "overrides.yaml"
     if not path.is_file():
         return None
-    loaded = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    try:
+        loaded = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    except Exception as error:  # yaml errors come in several types
+        raise ValueError(f"{path}: cannot parse Hydra's overrides: {error}") from error
     if loaded is None:
         return []
     if not isinstance(loaded, list) or not all(isinstance(item, str) for item in loaded):

@@ -212,3 +212,11 @@ def test_thresholds_from_hydra_config_when_run_config_has_no_eval(tmp_path):
     append_record(run / "results.jsonl", record("a", 0.05, 0.1))
     assert report_main([str(run)]) == 0
     assert json.loads((run / "summary.json").read_text())["thresholds"] == [[5.0, 50.0]]
+
+
+def test_bad_overrides_file_is_named(tmp_path, capsys):
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "overrides.yaml").write_text("a: [\n")
+    assert report_main([str(run)]) == 2
+    assert "overrides.yaml" in capsys.readouterr().err
