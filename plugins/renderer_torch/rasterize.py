@@ -14,10 +14,8 @@ from dataclasses import dataclass
 
 import torch
 
-from .projection import ALPHA_MIN, ProjectedGaussians
-
-ALPHA_MAX = 0.99
-TRANSMITTANCE_MIN = 1e-4  # a fragment that would push T to or below this ends the pixel's compositing
+from .composite import CompositeTiles
+from .projection import ProjectedGaussians
 
 
 @dataclass
@@ -94,40 +92,6 @@ def _chunks(tile: torch.Tensor, max_rows: int) -> list[tuple[int, int]]:
     return bounds
 
 
-def _composite_rows(
-    tile: torch.Tensor,  # [R] sorted
-    means2d: torch.Tensor,  # [R, 2]
-    conics: torch.Tensor,  # [R, 3]
-    opacities: torch.Tensor,  # [R]
-    features: torch.Tensor,  # [R, F] colour and depth, composited with the weights
-    tiles_x: int,
-    tiles_y: int,
-    tile_size: int,
-) -> torch.Tensor:
-    """Per-row contributions ``[R, P, F + 1]`` (weighted features and the weight itself)."""
-    device, dtype = means2d.device, means2d.dtype
-    offs = torch.arange(tile_size, device=device, dtype=dtype) + 0.5
-    px_off = offs.repeat(tile_size)  # [P] column offset inside the tile, row-major
-    py_off = offs.repeat_interleave(tile_size)
-    local = tile % (tiles_x * tiles_y)  # tile id inside its image
-    tx = (local % tiles_x).to(dtype)
-    ty = (local // tiles_x).to(dtype)
-    dx = (tx * tile_size - means2d[:, 0])[:, None] + px_off[None]  # [R, P]
-    dy = (ty * tile_size - means2d[:, 1])[:, None] + py_off[None]
-    a, b, c = conics[:, 0:1], conics[:, 1:2], conics[:, 2:3]
-    sigma = 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy
-    alpha = (opacities[:, None] * torch.exp(-sigma)).clamp(max=ALPHA_MAX)
-    alpha = torch.where((sigma >= 0) & (alpha >= ALPHA_MIN), alpha, torch.zeros_like(alpha))
-    log_t = torch.log1p(-alpha.double())  # [R, P]; float64 because the scan runs over all tiles
-    scan = torch.cumsum(log_t, 0) - log_t  # exclusive
-    seg_start = torch.searchsorted(tile, tile)  # first row of each row's tile
-    log_t_excl = scan - scan[seg_start]
-    t_excl = torch.exp(log_t_excl)
-    included = torch.exp(log_t_excl + log_t) > TRANSMITTANCE_MIN
-    weight = (alpha * t_excl.to(dtype)) * included  # [R, P]
-    return torch.cat([weight[..., None] * features[:, None, :], weight[..., None]], -1)
-
-
 def rasterize(
     proj: ProjectedGaussians,
     num_poses: int,
@@ -148,11 +112,10 @@ def rasterize(
     for start, end in _chunks(isect.tile, max_rows):
         tile = isect.tile[start:end]
         pair = isect.pair[start:end]
-        contrib = _composite_rows(
+        acc = acc + CompositeTiles.apply(
             tile, proj.means2d[pair], proj.conics[pair], proj.opacities[pair], features[pair],
-            tiles_x, tiles_y, tile_size,
+            acc.shape[0], tiles_x, tiles_y, tile_size,
         )
-        acc = acc.index_add(0, tile, contrib)
     img = acc.reshape(num_poses, tiles_y, tiles_x, tile_size, tile_size, 5)
     img = img.permute(0, 1, 3, 2, 4, 5).reshape(num_poses, tiles_y * tile_size, tiles_x * tile_size, 5)
     img = img[:, :height, :width]
