@@ -16,6 +16,7 @@ import numpy as np
 from .plots import make_split_image, plot_pass_rate, plot_pass_rate_curves, plot_top_view, save_png
 from .summary import recall_of, threshold_label
 from .tables import (
+    PHASE_ROW_NAMES,
     escape_cell,
     failed_table,
     fmt,
@@ -65,8 +66,6 @@ def _challenging_section(summary: dict, unit: str) -> list[str]:
     thresholds = summary["thresholds"]
     header = ["Method", "Rot. (°) ↓", f"Trans. ({unit}) ↓"] + [threshold_label(r, c, unit) for r, c in thresholds]
     rows = []
-    from .tables import PHASE_ROW_NAMES
-
     for phase, s in sub["phases"].items():
         rows.append(
             [PHASE_ROW_NAMES.get(phase, f"Phase {phase}"), fmt(s["median_rotation_error_deg"], 4), fmt(s["median_center_error"], 4)]
