@@ -5,7 +5,9 @@ distance between camera centres in scene units (metres for the synthetic benchma
 
 Record conventions (see the record format in the eval docs): ``record["phases"][str(p)]`` holds the
 pose of phase ``p`` and its errors (null without ground truth). A query *counts* for recall when it
-has ground truth or when it failed; a failed query, or one without the requested phase, is a miss.
+has ground truth or when it failed. A failed query is a miss in every phase it did not complete;
+the phases it completed before failing (the pipeline keeps them) count with their pose, so a
+failure in refinement does not change the Phase 1 row. A query without the requested phase is a miss.
 """
 
 from __future__ import annotations
@@ -49,8 +51,6 @@ def phase_errors(record: dict, phase: int | str) -> tuple[float, float] | None:
     Stored errors are used; when they are null but both the estimate and ``gt`` poses are there, the
     errors are computed from the poses (a record written by a tool that did not fill them in).
     """
-    if record.get("status", "ok") != "ok":
-        return None
     entry = (record.get("phases") or {}).get(str(phase))
     if not entry:
         return None
@@ -81,7 +81,7 @@ def is_failed(record: dict) -> bool:
 
 
 def scored_records(records: Iterable[dict]) -> list[dict]:
-    """The records that count for recall: with ground truth, or failed (failed queries are misses).
+    """The records that count for recall: with ground truth, or failed (a failure is never dropped).
 
     When no record of the list has ground truth (queries without poses) the result is empty.
     """
@@ -99,7 +99,8 @@ def is_hit(rot_deg: float | None, center_err: float | None, rot_thr_deg: float, 
 def recall(records: list[dict], phase: int | str, rot_thr_deg: float, center_thr: float) -> float:
     """Fraction in [0, 1] of scored queries whose ``phase`` pose is within both thresholds.
 
-    Failed queries and queries without that phase count as misses; NaN when no query has ground truth.
+    Queries without that phase (failed before completing it, or a run with fewer phases) count as
+    misses; NaN when no query has ground truth.
     """
     scored = scored_records(records)
     if not scored:

@@ -7,8 +7,6 @@ from typing import Sequence
 
 import numpy as np
 
-from .metrics import is_failed
-
 PHASE_NAMES = {"1": "Phase 1 (retrieved)", "2": "Phase 1+2 (searched)", "3": "Phase 1+2+3 (refined)"}
 
 
@@ -127,7 +125,7 @@ def plot_top_view(records: list[dict], path: str | Path, database_centers: np.nd
     Each estimate is joined to its ground truth by an error line. None when there is nothing to draw.
     """
     phases = sorted({k for r in records for k in (r.get("phases") or {})}, key=int)
-    with_gt = [r for r in records if r.get("gt") and not is_failed(r)]
+    with_gt = [r for r in records if r.get("gt")]
     if not phases and database_centers is None:
         return None
     plt = _pyplot()
@@ -145,7 +143,7 @@ def plot_top_view(records: list[dict], path: str | Path, database_centers: np.nd
             gt = np.stack(list(gt_by_name.values()))
             ax.scatter(gt[:, 0], gt[:, 1], s=14, c="tab:green", marker="o", label="query GT")
         if phase is not None:
-            estimated = [r for r in records if not is_failed(r) and (r.get("phases") or {}).get(phase)]
+            estimated = [r for r in records if (r.get("phases") or {}).get(phase)]  # failed ones keep completed phases
             if estimated:
                 entries = [r["phases"][phase] for r in estimated]
                 est = camera_centers_of([e["qvec"] for e in entries], [e["tvec"] for e in entries])

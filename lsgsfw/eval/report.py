@@ -34,8 +34,9 @@ SPLIT_DIR = "split"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
 
 COUNTING_NOTE = (
-    "Recall and pass rates are over all scored queries (with ground truth, or failed); "
-    "**a failed query counts as a miss**. Median errors are over successful queries with ground truth. "
+    "Recall and pass rates are over all scored queries (with ground truth, or failed): "
+    "**a failed query counts as a miss** in every phase it did not complete (phases it completed before "
+    "failing keep their pose). Median errors of a phase are over the queries with ground truth that completed it. "
     "A pose is correct when both errors are strictly below the thresholds."
 )
 

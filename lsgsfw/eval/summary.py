@@ -1,8 +1,8 @@
 """Summary of a run's records: what ``summary.json`` holds and the report's tables are made of.
 
-Conventions (also stated in the report): medians are over successful queries that have ground truth;
-recall and pass rates are over all scored queries (with ground truth, or failed), a failed query
-counting as a miss.
+Conventions (also stated in the report): recall and pass rates are over all scored queries (with
+ground truth, or failed); a failed query is a miss in every phase it did not complete. Medians of a
+phase are over the queries with ground truth that completed it.
 """
 
 from __future__ import annotations

@@ -10,6 +10,7 @@ from lsgsfw.eval.records import append_record
 
 
 def record(name, rot, center, phases=3, status="ok", challenging=False):
+    """A record with the same errors in phases 1..``phases`` (a failed one keeps its completed phases)."""
     return {
         "name": name,
         "status": status,
@@ -47,7 +48,7 @@ def sweep(tmp_path):
     make_job(root, 1, ["experiment=no_mask", "dataset.preset=tiny", "progress=false"],
              [record("a", 0.5, 0.5), record("b", 0.5, 5.0), record("c", 3.0, 30.0, challenging=True)])
     make_job(root, 2, ["experiment=phase1_only", "dataset.preset=tiny", "progress=false"],
-             [record("a", 1.5, 15.0, phases=1), record("b", 0.0, 0.0, phases=1, status="failed"),
+             [record("a", 1.5, 15.0, phases=1), record("b", 0.0, 0.0, phases=0, status="failed"),
               record("c", 1.5, 15.0, phases=1, challenging=True)])
     return root
 

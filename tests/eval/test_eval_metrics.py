@@ -88,6 +88,16 @@ def test_recall_counts_failed_and_missing_phase_as_misses():
     assert recall(records, 2, 0.1, 0.2) == 0.0
 
 
+def test_phases_completed_before_a_failure_count():
+    gt = pose()
+    failed_in_refine = make_record("a", {1: pose((0.5, 0, 0)), 2: pose((0.05, 0, 0))}, gt, status="failed",
+                                   failed_stage="refine", error="RuntimeError: NaN loss")
+    ok = make_record("b", {1: pose((0.5, 0, 0)), 2: pose((0.5, 0, 0)), 3: pose((0.01, 0, 0))}, gt)
+    assert recall([failed_in_refine, ok], 1, 1.0, 10.0) == 1.0
+    assert recall([failed_in_refine, ok], 2, 0.1, 0.2) == 0.5
+    assert recall([failed_in_refine, ok], 3, 0.1, 0.2) == 0.5  # no phase 3: a miss
+
+
 def test_recall_thresholds_are_strict_and_nan_without_ground_truth():
     gt = pose()
     records = [make_record("a", {1: pose((0, 0, 0), (20.0, 0, 0))}, gt)]

@@ -49,12 +49,13 @@ def test_counts_and_failed_list(records):
     assert list(s["phases"]) == ["1", "2", "3"]
 
 
-def test_exact_medians_over_successful_queries(records):
+def test_exact_medians_over_queries_that_completed_the_phase(records):
     s = summarize(records)
-    # phase 1 errors of the ok queries: rot 1.5, 3.0, 0.5 -> 1.5; centre 15, 30, 5 -> 15
-    assert s["phases"]["1"]["median_rotation_error_deg"] == 1.5
-    assert s["phases"]["1"]["median_center_error"] == 15.0
-    assert s["phases"]["1"]["num_evaluated"] == 3
+    # phase 1: q3 completed it before failing in relpose: rot 1.5, 3.0, 0.5, 10 -> 2.25; centre -> 22.5
+    assert s["phases"]["1"]["median_rotation_error_deg"] == 2.25
+    assert s["phases"]["1"]["median_center_error"] == 22.5
+    assert s["phases"]["1"]["num_evaluated"] == 4
+    assert s["phases"]["2"]["num_evaluated"] == 3
     assert s["phases"]["2"]["median_rotation_error_deg"] == 0.5
     assert s["phases"]["2"]["median_center_error"] == 2.0
     assert s["phases"]["3"]["median_rotation_error_deg"] == 0.08
