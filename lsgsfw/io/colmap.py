@@ -235,21 +235,25 @@ def find_model_dir(root: str | Path) -> Path:
 
 
 def read_model(
-    path: str | Path,
+    path: str | Path, with_points3D: bool = True
 ) -> tuple[dict[int, ColmapCamera], dict[int, ColmapImage], dict[int, ColmapPoint3D]]:
-    """Read a COLMAP model folder (``.bin`` or ``.txt``, detected). A missing points3D file gives ``{}``."""
+    """Read a COLMAP model folder (``.bin`` or ``.txt``, detected; binary if both are there).
+
+    A missing points3D file gives ``{}``; ``with_points3D=False`` skips reading it (faster when
+    only cameras and poses are needed).
+    """
     path = Path(path)
     ext = detect_model_format(path)
+    points_file = path / f"points3D{ext}"
+    read_points = with_points3D and points_file.is_file()
     if ext == ".bin":
         cameras = read_cameras_binary(path / "cameras.bin")
         images = read_images_binary(path / "images.bin")
-        points_file = path / "points3D.bin"
-        points3D = read_points3D_binary(points_file) if points_file.is_file() else {}
+        points3D = read_points3D_binary(points_file) if read_points else {}
     else:
         cameras = read_cameras_text(path / "cameras.txt")
         images = read_images_text(path / "images.txt")
-        points_file = path / "points3D.txt"
-        points3D = read_points3D_text(points_file) if points_file.is_file() else {}
+        points3D = read_points3D_text(points_file) if read_points else {}
     for image in images.values():
         if image.camera_id not in cameras:
             raise FormatError(path / f"images{ext}", f"image {image.name!r} refers to camera {image.camera_id}, which is not in cameras{ext}")

@@ -1,0 +1,71 @@
+"""The dataset of a run: database views (with poses), query views, and the map."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..io.ply import read_ply
+from ..types import GaussianScene, View
+
+
+@dataclass
+class Dataset:
+    """Database and query views of one scene and its 3DGS map.
+
+    Attributes:
+        name: dataset name (for logs and reports).
+        root: the dataset folder.
+        database: reference views, each with ``cam_from_world``.
+        queries: query views; ``cam_from_world`` is the ground truth (for evaluation only) or None.
+        map_path: the 3DGS PLY, read by :meth:`load_scene`.
+        metadata: free-form, JSON-serialisable facts about the dataset (model folder, split, ...).
+
+    On construction every view whose loader reads a file (``loader.path``) is checked: all missing
+    image files are reported at once.
+    """
+
+    name: str
+    root: Path
+    database: list[View]
+    queries: list[View]
+    map_path: Path
+    metadata: dict[str, Any] = field(default_factory=dict)
+    _scene: GaussianScene | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.root = Path(self.root)
+        self.map_path = Path(self.map_path)
+        check_image_files(self.database + self.queries, self.root)
+
+    def load_scene(self) -> GaussianScene:
+        """The map (activated float32 Gaussians), read on first call and cached."""
+        if self._scene is None:
+            self._scene = read_ply(self.map_path)
+        return self._scene
+
+    def view(self, name: str) -> View:
+        """The database or query view called ``name``."""
+        for view in self.database + self.queries:
+            if view.name == name:
+                return view
+        raise KeyError(f"dataset {self.name!r} has no view named {name!r}")
+
+
+def check_image_files(views: list[View], root: Path | None = None) -> None:
+    """Raise one FileNotFoundError that lists every view whose image file (``loader.path``) is missing."""
+    paths = [getattr(view.loader, "path", None) for view in views if view.image is None]
+    require_files([Path(p) for p in paths if p is not None], root)
+
+
+def require_files(paths: list[Path], root: Path | None = None) -> None:
+    """Raise one FileNotFoundError that lists all of ``paths`` that are not files."""
+    missing = [str(path) for path in paths if not path.is_file()]
+    if missing:
+        where = f" in dataset {root}" if root is not None else ""
+        listing = "\n  ".join(missing)
+        raise FileNotFoundError(f"{len(missing)} image file(s) missing{where}:\n  {listing}")
+
+
+__all__ = ["Dataset", "check_image_files", "require_files"]
