@@ -89,14 +89,19 @@ def bench_synthetic(preset: str, cache_dir: Path) -> None:
     renderer = TorchRenderer()
     queries = [q for q in dataset.queries if q.cam_from_world is not None]
     print(f"synthetic {preset}: {len(dataset.database)} database views, {len(queries)} queries with ground truth, {len(scene)} Gaussians")
+    evaluate_retrieval(dataset.database, queries, scene, renderer, cache_dir / "retrieval")
+
+
+def evaluate_retrieval(database, queries, scene, renderer, cache_dir: Path) -> None:
+    """Recall@1 within (2 deg, 20 m) and distances to the retrieved views, without and with DB Aug."""
     for augmentation in (False, True):
         cfg = OmegaConf.merge(OmegaConf.structured(AnyLocRetrieverConfig), {"db_augmentation": augmentation})
         retriever = AnyLocRetriever(cfg)
         start = time.perf_counter()
-        retriever.build(dataset.database, scene=scene, renderer=renderer, cache_dir=cache_dir / "retrieval")
+        retriever.build(database, scene=scene, renderer=renderer, cache_dir=cache_dir)
         build_s = time.perf_counter() - start
         hits_ok = {"real": 0, "rendered": 0, "any": 0}
-        nearest, top1_distance, query_times = [], [], []
+        nearest, nearest_top1, top1_distance, query_times = [], [], [], []
         for query in queries:
             image = query.load_image()
             start = time.perf_counter()
@@ -104,12 +109,13 @@ def bench_synthetic(preset: str, cache_dir: Path) -> None:
             query_times.append(time.perf_counter() - start)
             gt = query.cam_from_world.double()
             ok_any = False
-            distances = []
+            distances, top1_distances = [], []
             for hit in hits:
                 pose = hit.view.cam_from_world.double()
                 distance = float((camera_center(pose) - camera_center(gt)).norm())
                 distances.append(distance)
                 if hit.rank == 0:
+                    top1_distances.append(distance)
                     ok = float(rotation_error_deg(pose, gt)) <= 2.0 and distance <= 20.0
                     hits_ok[hit.source] += ok
                     ok_any = ok_any or ok
@@ -117,13 +123,15 @@ def bench_synthetic(preset: str, cache_dir: Path) -> None:
                         top1_distance.append(distance)
             hits_ok["any"] += ok_any
             nearest.append(min(distances))
+            nearest_top1.append(min(top1_distances))
         n = len(queries)
         label = "with DB Aug." if augmentation else "w/o DB Aug."
         rendered = f", rendered top-1 {100 * hits_ok['rendered'] / n:.1f} %" if augmentation else ""
         print(
             f"dense_sift {label}: Recall@1 (2 deg, 20 m) {100 * hits_ok['any'] / n:.1f} % (real top-1 "
             f"{100 * hits_ok['real'] / n:.1f} %{rendered}); mean distance query -> nearest retrieved view "
-            f"{statistics.mean(nearest):.2f} m (real top-1 {statistics.mean(top1_distance):.2f} m); "
+            f"{statistics.mean(nearest):.2f} m (nearest rank-0 hit {statistics.mean(nearest_top1):.2f} m, "
+            f"real top-1 {statistics.mean(top1_distance):.2f} m); "
             f"database {retriever.stats['num_real']} real + {retriever.stats['num_rendered']} rendered, "
             f"build {build_s:.1f} s ({retriever.stats.get('real_descriptors')}), retrieve median {1000 * statistics.median(query_times):.0f} ms"
         )
