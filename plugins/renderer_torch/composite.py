@@ -1,95 +1,80 @@
-"""Front-to-back compositing of tile rows as a ``torch.autograd.Function`` with a hand-written backward.
+"""Front-to-back compositing of padded tile blocks as a ``torch.autograd.Function``.
 
-Layout (see :mod:`rasterize`): row ``r`` is one (tile, Gaussian) pair, column ``p`` one pixel of
-that tile; the rows of a tile are consecutive and in depth order. For a pixel, with ``alpha_i``
-the rows' opacities there, ``T_i = prod_{j<i} (1 - alpha_j)`` and ``w_i = alpha_i T_i`` (rows
-after the early stop get ``w = 0``), the outputs are ``sum_i w_i f_i`` (colour, depth) and
-``sum_i w_i`` (alpha). The backward pass uses
+Layout (see :mod:`rasterize`): a block holds ``T`` tiles, each with up to ``K`` Gaussians in depth
+order (padded); ``P = tile_size^2`` pixels per tile. In tile-centred pixel coordinates ``(X, Y)``
+the exponent of a Gaussian, ``log(o) - d^T conic d / 2``, is a quadratic in ``(X, Y)``; with the
+basis ``[1, X, Y, X^2, XY, Y^2]`` (the same ``[P, 6]`` matrix for every tile) evaluating every
+Gaussian at every pixel of its tile is one matrix product ``coef [T*K, 6] @ basis^T [6, P]``, and the
+gradient with respect to the coefficients is the product ``dL/dexponent [T*K, P] @ basis``.
 
-    dL/dalpha_i = T_i (f_i . gC + gA) - (sum_{k > i} w_k (f_k . gC + gA)) / (1 - alpha_i)
+Per pixel, with ``alpha_k = min(0.99, exp(exponent))`` (0 below 1/255), ``T_k = prod_{j<k} (1 - alpha_j)``
+and ``w_k = alpha_k T_k`` (0 from the early stop on), the outputs are ``sum_k w_k f_k`` for the
+features ``f`` (colour, depth, 1). The backward pass uses
 
-with the suffix sum as a segmented reverse scan, then the chain rule through
-``alpha = min(0.99, o exp(-sigma))``, ``sigma = d^T conic d / 2`` to the row parameters.
+    dL/dalpha_k = T_k (f_k . g) - (sum_{j > k} w_j (f_j . g)) / (1 - alpha_k)
+
+with the suffix sum as a reverse cumulative sum along ``K``.
 """
 
 from __future__ import annotations
 
-import math
-
 import torch
 
-from .projection import ALPHA_MIN
-
+ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
 ALPHA_MAX = 0.99
 TRANSMITTANCE_MIN = 1e-4  # a fragment that would push T to or below this ends the pixel's compositing
-LOG_TRANSMITTANCE_MIN = math.log(TRANSMITTANCE_MIN)
 
 
-def _pixel_offsets(tile: torch.Tensor, means2d: torch.Tensor, tiles_x: int, tiles_y: int, tile_size: int):
-    """``dx, dy`` ``[R, P]``: pixel centre minus projected mean for every row and pixel of its tile."""
-    dtype, device = means2d.dtype, means2d.device
-    offs = torch.arange(tile_size, device=device, dtype=dtype) + 0.5
-    local = tile % (tiles_x * tiles_y)  # tile id inside its image
-    tx = (local % tiles_x).to(dtype) * tile_size - means2d[:, 0]
-    ty = (local // tiles_x).to(dtype) * tile_size - means2d[:, 1]
-    dx = (tx[:, None, None] + offs[None, None, :]).expand(-1, tile_size, -1).reshape(-1, tile_size * tile_size)
-    dy = (ty[:, None, None] + offs[None, :, None]).expand(-1, -1, tile_size).reshape(-1, tile_size * tile_size)
-    return dx, dy
+def tile_basis(tile_size: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """``[P, 6]`` rows ``[1, X, Y, X^2, XY, Y^2]`` of the pixel centres relative to the tile centre (row-major)."""
+    offs = torch.arange(tile_size, dtype=dtype, device=device) + 0.5 - 0.5 * tile_size
+    X = offs.repeat(tile_size)
+    Y = offs.repeat_interleave(tile_size)
+    return torch.stack([torch.ones_like(X), X, Y, X * X, X * Y, Y * Y], -1)
 
 
-def _segment_bounds(tile: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """First and last row ``[R]`` of each row's tile (rows sorted by tile)."""
-    first = torch.searchsorted(tile, tile)
-    last = torch.searchsorted(tile, tile, right=True) - 1
-    return first, last
+def exponent_coefficients(
+    means_local: torch.Tensor,  # [..., 2] projected means relative to their tile's centre
+    conics: torch.Tensor,  # [..., 3] (a, b, c)
+    log_opacities: torch.Tensor,  # [...]
+) -> torch.Tensor:
+    """``[..., 6]`` coefficients of ``log(o) - sigma`` on the basis of :func:`tile_basis`."""
+    mx, my = means_local.unbind(-1)
+    a, b, c = conics.unbind(-1)
+    ha, hc = 0.5 * a, 0.5 * c
+    const = log_opacities - (ha * mx * mx + b * mx * my + hc * my * my)
+    return torch.stack([const, a * mx + b * my, b * mx + c * my, -ha, -b, -hc], -1)
 
 
-class CompositeTiles(torch.autograd.Function):
-    """``acc [num_tiles, P, F + 1] = sum over rows of (w * f, w)`` scattered to each row's tile."""
-
-    @staticmethod
-    def forward(ctx, tile, means2d, conics, opacities, features, num_tiles, tiles_x, tiles_y, tile_size):
-        # tile [R] sorted, means2d [R, 2], conics [R, 3], opacities [R], features [R, F]
-        dx, dy = _pixel_offsets(tile, means2d, tiles_x, tiles_y, tile_size)  # [R, P]
-        a, b, c = conics[:, 0:1], conics[:, 1:2], conics[:, 2:3]
-        sigma = dx * (0.5 * a * dx + b * dy) + (0.5 * c) * dy * dy
-        vis = opacities[:, None] * torch.exp(-sigma)  # [R, P]
-        valid = vis >= ALPHA_MIN
-        alpha = torch.where(valid, vis.clamp(max=ALPHA_MAX), torch.zeros_like(vis))
-        log_t = torch.log1p(-alpha).double()  # float64: the scan runs over all tiles of the chunk
-        scan = torch.cumsum(log_t, 0)
-        first, last = _segment_bounds(tile)
-        log_t_incl = scan - (scan[first] - log_t[first])  # within the tile, inclusive
-        log_t_excl = log_t_incl - log_t
-        included = log_t_incl > LOG_TRANSMITTANCE_MIN
-        t_used = torch.exp(log_t_excl).to(alpha.dtype) * included  # T_i where the row counts, else 0
-        weight = alpha * t_used  # [R, P]
-        fext = torch.cat([features, torch.ones_like(features[:, :1])], -1)  # [R, F + 1]
-        acc = torch.zeros(num_tiles, weight.shape[1], fext.shape[1], dtype=weight.dtype, device=weight.device)
-        acc.index_add_(0, tile, weight[:, :, None] * fext[:, None, :])
-        vis_gate = torch.where(valid & (vis < ALPHA_MAX), vis, torch.zeros_like(vis))  # d alpha / d vis = 1 there
-        ctx.save_for_backward(tile, means2d, conics, opacities, fext, alpha, weight, t_used, vis_gate, first, last)
-        ctx.grid = (tiles_x, tiles_y, tile_size)
-        return acc
+class CompositeBlocks(torch.autograd.Function):
+    """``out [T, P, F] = sum_k w[t, k, p] f[t, k, :]`` from ``coef [T, K, 6]``, ``basis [P, 6]``, ``features [T, K, F]``."""
 
     @staticmethod
-    def backward(ctx, grad_acc):
-        tile, means2d, conics, opacities, fext, alpha, weight, t_used, vis_gate, first, last = ctx.saved_tensors
-        tiles_x, tiles_y, tile_size = ctx.grid
-        g_rows = grad_acc[tile]  # [R, P, F + 1]
-        fdot = torch.bmm(g_rows, fext[:, :, None])[..., 0]  # [R, P]: f . gC + gA
-        grad_features = torch.bmm(weight[:, None, :], g_rows)[:, 0, :-1]  # [R, F]
-        s = (weight * fdot).double()
-        scan = torch.cumsum(s, 0)
-        suffix = (scan[last] - scan).to(alpha.dtype)  # sum over later rows of the same tile
+    def forward(ctx, coef, basis, features):
+        T, K, _ = coef.shape
+        P = basis.shape[0]
+        vis = torch.exp(torch.matmul(coef.reshape(T * K, 6), basis.T)).reshape(T, K, P)  # o exp(-sigma)
+        alpha = torch.where(vis >= ALPHA_MIN, vis.clamp(max=ALPHA_MAX), torch.zeros_like(vis))
+        one_minus = 1.0 - alpha
+        t_incl = torch.cumprod(one_minus, dim=1)  # transmittance after each Gaussian
+        t_used = (t_incl / one_minus).masked_fill_(t_incl <= TRANSMITTANCE_MIN, 0.0)  # T before it; 0 after the stop
+        weight = alpha * t_used  # [T, K, P]
+        out = torch.bmm(weight.transpose(1, 2), features)  # [T, P, F]
+        ctx.save_for_backward(basis, features, vis, alpha, t_used)
+        return out
+
+    @staticmethod
+    def backward(ctx, grad_out):
+        basis, features, vis, alpha, t_used = ctx.saved_tensors
+        T, K, P = vis.shape
+        weight = alpha * t_used
+        grad_features = torch.bmm(weight, grad_out)  # [T, K, F]
+        fdot = torch.bmm(features, grad_out.transpose(1, 2))  # [T, K, P]: f . g
+        suffix = torch.cumsum(weight * fdot, dim=1)
+        suffix = suffix[:, -1:, :] - suffix  # sum over the Gaussians behind, same pixel
         d_alpha = t_used * fdot - suffix / (1.0 - alpha)
-        d_vis = d_alpha * vis_gate  # = dL/dvis * vis
-        grad_opacities = d_vis.sum(1) / opacities
-        dx, dy = _pixel_offsets(tile, means2d, tiles_x, tiles_y, tile_size)
-        d_sigma = -d_vis  # dL/dsigma
-        moments = torch.stack([dx * dx, dx * dy, dy * dy, dx, dy], -1)  # [R, P, 5]
-        sums = torch.bmm(d_sigma[:, None, :], moments)[:, 0]  # [R, 5]
-        a, b, c = conics.unbind(-1)
-        grad_conics = torch.stack([0.5 * sums[:, 0], sums[:, 1], 0.5 * sums[:, 2]], -1)
-        grad_means = -torch.stack([a * sums[:, 3] + b * sums[:, 4], b * sums[:, 3] + c * sums[:, 4]], -1)
-        return None, grad_means, grad_conics, grad_opacities, grad_features, None, None, None, None
+        # d alpha / d exponent = vis where alpha = vis (above 1/255 and below the 0.99 clamp), else 0
+        gate = (vis >= ALPHA_MIN) & (vis < ALPHA_MAX)
+        d_exponent = torch.where(gate, d_alpha * vis, torch.zeros_like(vis))
+        grad_coef = torch.matmul(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
+        return grad_coef, None, grad_features

@@ -1,21 +1,23 @@
-"""Tile binning and front-to-back alpha compositing of projected Gaussians (vectorized).
+"""Tile binning and blocked front-to-back compositing of projected Gaussians (vectorized).
 
 Binning: every visible (pose, Gaussian) pair is duplicated once per tile its alpha >= 1/255 box
-touches, and the duplicates are sorted once by the key ``(pose, tile) * M + depth rank``. Each
-sorted row then evaluates the ``tile_size^2`` pixels of its tile: a ``[rows, P]`` layout in which a
-column is one pixel of the row's tile and the rows of one tile are consecutive and in depth order.
-Transmittance is the exclusive cumulative sum of ``log(1 - alpha)`` down the rows, restarted at
-every tile (segmented scan by subtracting the value at the segment's first row).
+touches, and the duplicates are sorted once by the key ``(pose, tile) * M + depth rank``.
+Compositing: the non-empty tiles are ordered by their number of Gaussians and cut into blocks of
+tiles with similar counts (little padding) and bounded size (bounded memory); each block is a dense
+``[tiles, K, pixels]`` problem solved by :class:`CompositeBlocks`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
-from .composite import CompositeTiles
+from .composite import CompositeBlocks, exponent_coefficients, tile_basis
 from .projection import ProjectedGaussians
+
+PADDING_RATIO = 0.7  # a block's tiles hold at least this fraction of its largest tile's Gaussians
 
 
 @dataclass
@@ -69,24 +71,16 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     return TileIntersections(tile[order], pair[order], tiles_x, tiles_y)
 
 
-def _chunks(tile: torch.Tensor, max_rows: int) -> list[tuple[int, int]]:
-    """Row ranges ``[start, end)`` of at most ``max_rows`` rows (or one tile) that never split a tile."""
-    n = int(tile.shape[0])
-    if n <= max_rows:
-        return [(0, n)] if n else []
-    starts = torch.nonzero(torch.diff(tile, prepend=tile[:1] - 1)).flatten()  # first row of each tile
-    bounds = []
-    start = 0
+def _blocks(counts_sorted: np.ndarray, tile_pixels: int, max_elements: int) -> list[tuple[int, int]]:
+    """``[start, end)`` ranges of tiles (sorted by decreasing count) forming the compositing blocks."""
+    n = len(counts_sorted)
+    neg = -counts_sorted
+    bounds, start = [], 0
     while start < n:
-        limit = start + max_rows
-        if limit >= n:
-            end = n
-        else:
-            idx = int(torch.searchsorted(starts, torch.tensor(limit, device=tile.device), right=True)) - 1
-            end = int(starts[idx])
-            if end <= start:  # a single tile larger than max_rows: take it whole
-                nxt = idx + 1
-                end = int(starts[nxt]) if nxt < starts.shape[0] else n
+        k = int(counts_sorted[start])
+        by_size = max(1, max_elements // (k * tile_pixels))
+        by_padding = int(np.searchsorted(neg, -PADDING_RATIO * k, side="right"))
+        end = min(n, start + by_size, max(by_padding, start + 1))
         bounds.append((start, end))
         start = end
     return bounds
@@ -104,18 +98,37 @@ def rasterize(
     """Composite front to back: rgb ``[B, H, W, 3]``, expected depth ``[B, H, W]``, alpha ``[B, H, W]``."""
     isect = bin_tiles(proj, width, height, tile_size)
     tiles_x, tiles_y = isect.tiles_x, isect.tiles_y
+    num_tiles = num_poses * tiles_x * tiles_y
     P = tile_size * tile_size
     dtype, device = proj.means2d.dtype, proj.means2d.device
-    features = torch.cat([proj.colors, proj.depths[:, None]], -1)  # [M, 4]
-    acc = torch.zeros(num_poses * tiles_x * tiles_y, P, 5, dtype=dtype, device=device)
-    max_rows = max(1, chunk_elements // P)
-    for start, end in _chunks(isect.tile, max_rows):
-        tile = isect.tile[start:end]
-        pair = isect.pair[start:end]
-        acc = acc + CompositeTiles.apply(
-            tile, proj.means2d[pair], proj.conics[pair], proj.opacities[pair], features[pair],
-            acc.shape[0], tiles_x, tiles_y, tile_size,
-        )
+    basis = tile_basis(tile_size, dtype, device)  # [P, 6]
+    features = torch.cat([proj.colors, proj.depths[:, None], torch.ones_like(proj.depths[:, None])], -1)  # [M, 5]
+    log_opacities = torch.log(proj.opacities)
+
+    with torch.no_grad():
+        counts = torch.bincount(isect.tile, minlength=num_tiles)  # [num_tiles]
+        first = torch.cumsum(counts, 0) - counts
+        tile_order = torch.argsort(counts, descending=True, stable=True)
+        counts_sorted = counts[tile_order].cpu().numpy()
+        nonempty = int((counts_sorted > 0).sum())
+    outs, out_tiles = [], []
+    for start, end in _blocks(counts_sorted[:nonempty], P, chunk_elements):
+        tiles = tile_order[start:end]  # [T]
+        k = int(counts_sorted[start])
+        slot = torch.arange(k, device=device)
+        present = slot[None, :] < counts[tiles][:, None]  # [T, K]
+        rows = torch.where(present, first[tiles][:, None] + slot[None, :], torch.zeros_like(present, dtype=torch.long))
+        pair = isect.pair[rows]  # [T, K]
+        local = tiles % (tiles_x * tiles_y)
+        centre = torch.stack([(local % tiles_x).to(dtype), (local // tiles_x).to(dtype)], -1) * tile_size + 0.5 * tile_size
+        coef = exponent_coefficients(proj.means2d[pair] - centre[:, None, :], proj.conics[pair], log_opacities[pair])
+        # padding slots: exponent -1e4, i.e. alpha 0
+        coef = torch.where(present[..., None], coef, torch.tensor([-1e4, 0, 0, 0, 0, 0], dtype=dtype, device=device))
+        outs.append(CompositeBlocks.apply(coef, basis, features[pair]))  # [T, P, 5]
+        out_tiles.append(tiles)
+    acc = torch.zeros(num_tiles, P, 5, dtype=dtype, device=device)
+    if outs:
+        acc = acc.index_copy(0, torch.cat(out_tiles), torch.cat(outs))
     img = acc.reshape(num_poses, tiles_y, tiles_x, tile_size, tile_size, 5)
     img = img.permute(0, 1, 3, 2, 4, 5).reshape(num_poses, tiles_y * tile_size, tiles_x * tile_size, 5)
     img = img[:, :height, :width]
