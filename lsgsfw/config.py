@@ -78,6 +78,9 @@ class SyntheticUAVConfig(DatasetConfig):
     image_width: Optional[int] = None
     image_height: Optional[int] = None
     num_frames: Optional[int] = None
+    pattern: Optional[str] = None  # lawnmower | orbit
+    altitude: Optional[float] = None  # metres above ground
+    tilt_deg: Optional[float] = None  # 0: nadir
 
 
 @dataclass

@@ -66,7 +66,7 @@ class SyntheticUAVParams:
     # --- map degradation (what a real reconstruction gets wrong) ---
     drop_fraction: float = 0.05  # Gaussians missing everywhere
     num_bad_regions: int = 4  # poorly reconstructed discs on the ground
-    bad_region_radius: float = 9.0
+    bad_region_radius: float = 12.0
     bad_region_drop: float = 0.35  # extra Gaussians missing inside a bad region
     blur_scale_factor: float = 2.5  # scales inflated inside a bad region ...
     blur_opacity_factor: float = 0.6  # ... and opacities lowered
@@ -133,7 +133,7 @@ PRESETS: dict[str, SyntheticUAVParams] = {
         image_width=160,
         image_height=120,
         num_bad_regions=2,
-        bad_region_radius=7.0,
+        bad_region_radius=9.0,
         block_size=40.0,
     ),
     # The default demo: the whole localization runs in a few minutes on 2 cores.
@@ -148,7 +148,7 @@ PRESETS: dict[str, SyntheticUAVParams] = {
         image_width=640,
         image_height=480,
         num_bad_regions=10,
-        bad_region_radius=12.0,
+        bad_region_radius=15.0,
     ),
 }
 
