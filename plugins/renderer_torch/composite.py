@@ -53,28 +53,30 @@ class CompositeBlocks(torch.autograd.Function):
     def forward(ctx, coef, basis, features):
         T, K, _ = coef.shape
         P = basis.shape[0]
-        vis = torch.exp(torch.matmul(coef.reshape(T * K, 6), basis.T)).reshape(T, K, P)  # o exp(-sigma)
-        alpha = torch.where(vis >= ALPHA_MIN, vis.clamp(max=ALPHA_MAX), torch.zeros_like(vis))
-        one_minus = 1.0 - alpha
-        t_incl = torch.cumprod(one_minus, dim=1)  # transmittance after each Gaussian
-        t_used = (t_incl / one_minus).masked_fill_(t_incl <= TRANSMITTANCE_MIN, 0.0)  # T before it; 0 after the stop
-        weight = alpha * t_used  # [T, K, P]
-        out = torch.bmm(weight.transpose(1, 2), features)  # [T, P, F]
-        ctx.save_for_backward(basis, features, vis, alpha, t_used)
+        vis = torch.matmul(coef.reshape(T * K, 6), basis.T).reshape(T, K, P).exp_()  # o exp(-sigma)
+        alpha = vis.clamp(max=ALPHA_MAX).masked_fill_(vis < ALPHA_MIN, 0.0)
+        del vis
+        t_incl = torch.cumprod(1.0 - alpha, dim=1)  # transmittance after each Gaussian
+        t_used = torch.empty_like(t_incl)  # transmittance before it; 0 from the early stop on
+        t_used[:, :1] = 1.0
+        t_used[:, 1:] = t_incl[:, :-1]
+        t_used.masked_fill_(t_incl <= TRANSMITTANCE_MIN, 0.0)
+        del t_incl
+        out = torch.bmm((alpha * t_used).transpose(1, 2), features)  # [T, P, F]
+        ctx.save_for_backward(basis, features, alpha, t_used)
         return out
 
     @staticmethod
     def backward(ctx, grad_out):
-        basis, features, vis, alpha, t_used = ctx.saved_tensors
-        T, K, P = vis.shape
+        basis, features, alpha, t_used = ctx.saved_tensors
+        T, K, P = alpha.shape
         weight = alpha * t_used
         grad_features = torch.bmm(weight, grad_out)  # [T, K, F]
-        fdot = torch.bmm(features, grad_out.transpose(1, 2))  # [T, K, P]: f . g
-        suffix = torch.cumsum(weight * fdot, dim=1)
+        contrib = torch.bmm(features, grad_out.transpose(1, 2)).mul_(weight)  # [T, K, P]: w (f . g)
+        suffix = torch.cumsum(contrib, dim=1)
         suffix = suffix[:, -1:, :] - suffix  # sum over the Gaussians behind, same pixel
-        d_alpha = t_used * fdot - suffix / (1.0 - alpha)
-        # d alpha / d exponent = vis where alpha = vis (above 1/255 and below the 0.99 clamp), else 0
-        gate = (vis >= ALPHA_MIN) & (vis < ALPHA_MAX)
-        d_exponent = torch.where(gate, d_alpha * vis, torch.zeros_like(vis))
+        # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = vis
+        # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
+        d_exponent = contrib.sub_(suffix.mul_(alpha / (1.0 - alpha))).masked_fill_(alpha >= ALPHA_MAX, 0.0)
         grad_coef = torch.matmul(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
         return grad_coef, None, grad_features

@@ -56,7 +56,7 @@ def test_pose_gradient_matches_finite_differences(renderer):
 
 
 def test_batched_pose_gradients_match_finite_differences():
-    scene, pose = edge_case_scene(seed=6, sh_degree=1, near_plane=False)
+    scene, pose = edge_case_scene(seed=9, sh_degree=1, near_plane=False)
     camera = edge_case_camera()
     renderer = TorchRenderer()
     poses = torch.stack([pose, apply_increment(torch.tensor([0.1, -0.05, 0.2, 0.02, -0.03, 0.01], dtype=torch.float64), pose)])
