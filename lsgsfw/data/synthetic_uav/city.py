@@ -28,6 +28,7 @@ LABEL_GROUND, LABEL_WALL, LABEL_ROOF, LABEL_TREE, LABEL_CAR, LABEL_ROOF_BOX, LAB
 LABEL_NAMES = ("ground", "wall", "roof", "tree", "car", "roof_box", "floater")
 
 CAR_LENGTH, CAR_WIDTH, CAR_HEIGHT = 4.4, 1.8, 1.45
+CAR_MAX_SPACING = 0.35  # cars need a few splats across to read as cars
 _CAR_COLOURS = np.array(
     [[0.85, 0.85, 0.86], [0.08, 0.08, 0.09], [0.55, 0.56, 0.58], [0.62, 0.1, 0.08], [0.12, 0.22, 0.5], [0.35, 0.36, 0.38], [0.75, 0.72, 0.62], [0.1, 0.35, 0.2]]
 )
@@ -439,7 +440,7 @@ def _roof_boxes(layout: CityLayout, spacing: float, rng: np.random.Generator) ->
 
 def _cars(layout: CityLayout, spacing: float, rng: np.random.Generator) -> list[SurfelBatch]:
     batches = []
-    car_spacing = min(spacing, 0.35)  # cars need a few splats across to read as cars
+    car_spacing = min(spacing, CAR_MAX_SPACING)
     half = np.array([CAR_LENGTH / 2, CAR_WIDTH / 2])
     for x, y, yaw, *colour in layout.cars:
         body = np.array(colour)
@@ -498,15 +499,39 @@ def _tree_surfaces(layout: CityLayout, spacing: float, rng: np.random.Generator)
     return batches
 
 
-def surface_area(layout: CityLayout, wall_density: float) -> float:
-    """Area in m^2 that :func:`build_city` covers, walls weighted by their relative density."""
+def _grid_count(size_u: float, size_v: float, spacing: float) -> int:
+    return max(1, round(size_u / spacing)) * max(1, round(size_v / spacing))
+
+
+def _box_count(size: np.ndarray, spacing: float) -> int:
+    return _grid_count(size[0], size[1], spacing) + 2 * (_grid_count(size[0], size[2], spacing) + _grid_count(size[1], size[2], spacing))
+
+
+def expected_count(layout: CityLayout, spacing: float, wall_density: float) -> int:
+    """Number of Gaussians :func:`build_city` samples at ``spacing`` (mirrors the samplers)."""
     x0, y0, x1, y1 = layout.bounds
-    ground = (x1 - x0) * (y1 - y0) - sum(b.footprint_area for b in layout.buildings)
-    buildings = sum(b.footprint_area + wall_density * b.wall_area for b in layout.buildings)
-    boxes = sum(float(np.prod((bx.hi - bx.lo)[:2]) + 2 * ((bx.hi - bx.lo)[0] + (bx.hi - bx.lo)[1]) * (bx.hi - bx.lo)[2]) for bx in layout.roof_boxes) / 0.64
-    trees = float(np.sum(4 * math.pi * layout.trees[:, 3] ** 2 * 0.87)) if len(layout.trees) else 0.0
-    cars = len(layout.cars) * (CAR_LENGTH * CAR_WIDTH + 2 * (CAR_LENGTH + CAR_WIDTH) * CAR_HEIGHT)
-    return ground + buildings + boxes + trees + cars
+    count = _grid_count(x1 - x0, y1 - y0, spacing) - sum(b.footprint_area for b in layout.buildings) / spacing**2
+    wall_spacing = spacing / math.sqrt(max(wall_density, 1e-3))
+    for b in layout.buildings:
+        w, d = b.x1 - b.x0, b.y1 - b.y0
+        count += 2 * (_grid_count(w, b.height, wall_spacing) + _grid_count(d, b.height, wall_spacing)) + _grid_count(w, d, spacing)
+    count += sum(_box_count(bx.hi - bx.lo, spacing * 0.8) for bx in layout.roof_boxes)
+    count += len(layout.cars) * _box_count(np.array([CAR_LENGTH, CAR_WIDTH, CAR_HEIGHT]), min(spacing, CAR_MAX_SPACING))
+    for radius in layout.trees[:, 3] if len(layout.trees) else []:
+        count += max(12, int(4 * math.pi * radius * radius * 0.87 / spacing**2)) + 2
+    return int(count)
+
+
+def solve_spacing(layout: CityLayout, num_gaussians: int, wall_density: float) -> float:
+    """The common splat spacing (metres) that gives about ``num_gaussians`` Gaussians (bisection)."""
+    lo, hi = 1e-3, 50.0
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        if expected_count(layout, mid, wall_density) > num_gaussians:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
 
 
 # --- shading ----------------------------------------------------------------------------------
@@ -616,7 +641,7 @@ def surfels_to_scene(batch: SurfelBatch, colours: np.ndarray) -> GaussianScene:
 def build_city(params: SyntheticUAVParams, bounds: tuple[float, float, float, float], rng: np.random.Generator) -> City:
     """Lay out and sample the city inside ``bounds``; about ``params.num_gaussians`` Gaussians."""
     layout = plan_city(params, bounds, rng)
-    spacing = math.sqrt(surface_area(layout, params.wall_density) / params.num_gaussians)
+    spacing = solve_spacing(layout, params.num_gaussians, params.wall_density)
     batches = [_ground(layout, spacing, rng)]
     batches += _buildings(layout, spacing, params.wall_density, rng)
     batches += _roof_boxes(layout, spacing, rng)
