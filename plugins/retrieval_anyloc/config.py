@@ -34,7 +34,7 @@ class AnyLocRetrieverConfig:
     dinov2_layer: Optional[int] = None  # 0-based block; null: AnyLoc's (vitg 31, vitl 20, vitb/vits 10)
     dinov2_facet: str = "value"  # value | key | query | token
     dinov2_checkpoint: Optional[str] = None  # path of dinov2_vit{s,b,l,g}14_pretrain.pth
-    device: str = "cpu"
+    device: str = "cpu"  # where the dinov2 network runs (dense_sift runs on the CPU)
     search_backend: str = "torch"  # torch | faiss | auto (faiss when importable)
     cache: bool = True  # cache database descriptors under the cache_dir given to build()
     seed: int = 0  # k-means initialisation and descriptor subsampling

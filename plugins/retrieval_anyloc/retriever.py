@@ -22,7 +22,7 @@ from .vocabulary import kmeans_cosine, load_vocabulary
 log = logging.getLogger(__name__)
 
 AGGREGATIONS = ("vlad", "gem")
-#: local descriptors of the database kept in memory (float16) between the vocabulary pass and
+#: local descriptors of the database kept in memory between the vocabulary pass and
 #: the VLAD pass; above this the images are described a second time instead
 LOCAL_DESCRIPTOR_BUDGET_BYTES = 1 << 30
 
@@ -143,8 +143,11 @@ class AnyLocRetriever(Retriever):
             pick = torch.randperm(len(local), generator=generator)[:per_image]
             samples.append(local[pick])
             if locals_in_memory is not None:
-                used_bytes += local.numel() * 2
-                locals_in_memory = None if used_bytes > LOCAL_DESCRIPTOR_BUDGET_BYTES else locals_in_memory + [local.half()]
+                used_bytes += local.numel() * local.element_size()
+                if used_bytes > LOCAL_DESCRIPTOR_BUDGET_BYTES:
+                    locals_in_memory = None  # too many: describe again in the VLAD pass
+                else:
+                    locals_in_memory.append(local)
         self.vocabulary = kmeans_cosine(torch.cat(samples), self.cfg.num_clusters, self.cfg.kmeans_iterations, self.cfg.seed)
         cache.save("vocabulary", key, {"centers": self.vocabulary})
         self.stats["vocabulary"] = "kmeans"
