@@ -1,0 +1,200 @@
+"""Benchmark of the ``torch`` renderer: median ms per frame, forward and forward+backward (pose gradient).
+
+Default: a table over image sizes (160x120, 320x240, 640x480) and map sizes (10k, 100k, 1M
+Gaussians) on a procedural aerial scene (a ground slab of Gaussians with 3D clutter, SH degree 3,
+seen from above so that the whole map is in view), then a map-size check: maps of 100k and 1M
+Gaussians with the same density, of which the camera sees the same 100k-Gaussian patch.
+
+    python benchmarks/render.py [--sizes 160x120 320x240] [--counts 10000 100000] [--repeat 5]
+
+One given view of a given map, ending with one line ``visible=… fwd_ms=… fwdbwd_ms=…`` (medians):
+
+    python benchmarks/render.py --ply MAP.ply --pose qw qx qy qz tx ty tz --intrinsics fx fy cx cy --size W H [--repeat N]
+
+Forward+backward renders ``cam_from_world = exp(xi) cam_from_world`` and back-propagates an L1 loss
+to the 6-vector ``xi`` only (what the refiner does); Gaussian parameters need no gradient.
+Peak memory is the peak resident set size above the level before the configuration ran.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import sys
+import threading
+import time
+
+import torch
+
+from lsgsfw.geometry import apply_increment, look_at, pose_from_qvec_tvec
+from lsgsfw.types import Camera, GaussianScene
+from lsgsfw_plugins.renderer_torch import TorchRenderer
+
+FOV_DEG = 60.0
+SIDE = 10.0  # the camera's footprint on the ground, scene units
+
+
+def aerial_scene(num: int, side: float, seed: int = 0, sh_degree: int = 3) -> GaussianScene:
+    """``num`` Gaussians over a ``side x side`` ground: 80 % flat on the ground, 20 % clutter up to 1 unit high."""
+    g = torch.Generator().manual_seed(seed)
+    xy = (torch.rand(num, 2, generator=g) - 0.5) * side
+    clutter = torch.rand(num, generator=g) < 0.2
+    z = torch.where(clutter, torch.rand(num, generator=g), 0.02 * torch.randn(num, generator=g))
+    spacing = side / math.sqrt(num)
+    scales = spacing * 0.7 * torch.exp(0.4 * torch.randn(num, 3, generator=g))
+    scales[:, 2] = torch.where(clutter, scales[:, 2], 0.15 * scales[:, 2])
+    quats = torch.randn(num, 4, generator=g)
+    quats = quats / quats.norm(dim=-1, keepdim=True)
+    quats[~clutter] = torch.tensor([1.0, 0.0, 0.0, 0.0]) + 0.1 * quats[~clutter]
+    quats = quats / quats.norm(dim=-1, keepdim=True)
+    opacities = 0.2 + 0.8 * torch.rand(num, generator=g)
+    sh = 0.3 * torch.randn(num, (sh_degree + 1) ** 2, 3, generator=g)
+    sh[:, 1:] *= 0.2
+    return GaussianScene(torch.stack([xy[:, 0], xy[:, 1], z], -1), quats, scales, opacities, sh)
+
+
+def aerial_view(width: int, height: int) -> tuple[Camera, torch.Tensor]:
+    """A camera 20 deg off nadir whose footprint is about ``SIDE`` wide, and its cam_from_world."""
+    f = 0.5 * width / math.tan(math.radians(FOV_DEG) / 2)
+    camera = Camera.from_fxfycxcy(width, height, f, f, width / 2, height / 2)
+    altitude = 0.5 * SIDE / math.tan(math.radians(FOV_DEG) / 2) + 0.5
+    centre = torch.tensor([0.0, -altitude * math.tan(math.radians(20)), altitude])
+    return camera, look_at(centre, torch.tensor([0.0, 0.0, 0.0]), up=torch.tensor([0.0, 1.0, 0.0]))
+
+
+class PeakRSS:
+    """Samples this process's resident set size in a thread; ``peak_mb`` above the level at start."""
+
+    def __init__(self, interval: float = 0.002) -> None:
+        self.interval = interval
+
+    @staticmethod
+    def rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+    def __enter__(self) -> "PeakRSS":
+        self.base = self.peak = self.rss()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.peak = max(self.peak, self.rss())
+            time.sleep(self.interval)
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, self.rss())
+
+    @property
+    def peak_mb(self) -> float:
+        return (self.peak - self.base) / 2**20
+
+
+def time_view(renderer: TorchRenderer, scene: GaussianScene, camera: Camera, pose: torch.Tensor, repeat: int) -> dict:
+    """Median forward and forward+backward ms, visible Gaussians and peak memory of one view."""
+    pose = pose.to(scene.dtype)
+    with torch.no_grad():
+        first = renderer.render(scene, camera, pose)
+    target = (first.rgb * 0.9).detach()
+
+    def forward() -> None:
+        with torch.no_grad():
+            renderer.render(scene, camera, pose)
+
+    def forward_backward() -> None:
+        xi = torch.zeros(6, dtype=scene.dtype, requires_grad=True)
+        out = renderer.render(scene, camera, apply_increment(xi, pose))
+        (out.rgb - target).abs().mean().backward()
+
+    def median_ms(fn) -> float:
+        fn()  # warm-up
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            fn()
+            times.append(1000 * (time.perf_counter() - start))
+        return statistics.median(times)
+
+    with PeakRSS() as mem:
+        fwd = median_ms(forward)
+        fwdbwd = median_ms(forward_backward)
+    return {"visible": first.num_visible, "fwd_ms": fwd, "fwdbwd_ms": fwdbwd, "peak_mb": mem.peak_mb}
+
+
+def print_machine(argv: list[str]) -> None:
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"torch {torch.__version__} ({torch.get_num_threads()} threads), load average {load}")
+    print(f"command: python benchmarks/render.py {' '.join(argv)}")
+
+
+def run_table(args) -> None:
+    renderer = TorchRenderer()
+    sizes = [tuple(int(v) for v in s.lower().split("x")) for s in args.sizes]
+    print(f"\nscene: procedural aerial map, SH 3, whole map in view; median of {args.repeat} runs")
+    header = f"{'image':>9} {'gaussians':>10} {'visible':>9} {'fwd ms':>9} {'fwd+bwd ms':>11} {'peak MB':>8}"
+    print(header)
+    print("-" * len(header))
+    for count in args.counts:
+        scene = aerial_scene(count, SIDE)
+        for width, height in sizes:
+            camera, pose = aerial_view(width, height)
+            r = time_view(renderer, scene, camera, pose, args.repeat if count < 10**6 else max(1, args.repeat // 2))
+            print(f"{width:>4}x{height:<4} {count:>10} {r['visible']:>9} {r['fwd_ms']:>9.1f} {r['fwdbwd_ms']:>11.1f} {r['peak_mb']:>8.0f}", flush=True)
+        del scene
+    if args.scaling:
+        print("\nmap-size check: same density, the camera sees the same patch (320x240)")
+        camera, pose = aerial_view(320, 240)
+        for count in (100_000, 1_000_000):
+            side = SIDE * math.sqrt(count / 100_000)
+            scene = aerial_scene(count, side)
+            r = time_view(renderer, scene, camera, pose, args.repeat)
+            print(f"  map {count:>8} Gaussians: visible={r['visible']} fwd_ms={r['fwd_ms']:.1f} fwdbwd_ms={r['fwdbwd_ms']:.1f} peak_mb={r['peak_mb']:.0f}", flush=True)
+
+
+def run_ply(args) -> None:
+    from lsgsfw.io.ply import read_ply
+
+    if args.intrinsics is None or args.size is None or args.pose is None:
+        raise SystemExit("benchmarks/render.py: --ply needs --pose, --intrinsics and --size")
+    scene = read_ply(args.ply)
+    camera = Camera.from_fxfycxcy(args.size[0], args.size[1], *args.intrinsics)
+    pose = pose_from_qvec_tvec(args.pose[:4], args.pose[4:])
+    r = time_view(TorchRenderer(), scene, camera, pose, args.repeat)
+    print(f"map: {args.ply} ({len(scene)} Gaussians, SH {scene.sh_degree}), {camera.width}x{camera.height}, "
+          f"median of {args.repeat} runs, peak {r['peak_mb']:.0f} MB")
+    print(f"visible={r['visible']} fwd_ms={r['fwd_ms']:.2f} fwdbwd_ms={r['fwdbwd_ms']:.2f}")
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--sizes", nargs="+", default=["160x120", "320x240", "640x480"])
+    parser.add_argument("--counts", nargs="+", type=int, default=[10_000, 100_000, 1_000_000])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--no-scaling", dest="scaling", action="store_false", help="skip the map-size check")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
+    parser.add_argument("--ply")
+    parser.add_argument("--pose", type=float, nargs=7)
+    parser.add_argument("--intrinsics", type=float, nargs=4)
+    parser.add_argument("--size", type=int, nargs=2)
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    print_machine(argv)
+    if args.ply:
+        run_ply(args)
+    else:
+        run_table(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
