@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from .geometry import camera_center, center_error, pose_to_qvec_tvec, rotation_error_deg
+from .geometry import camera_center, center_error, rotation_error_deg
 from .localizer import Localizer, QueryOutcome, StageError, Stages
 from .plugin import get_plugin_system
 from .types import View
@@ -99,40 +99,25 @@ def build_stages(cfg: DictConfig) -> Stages:
     )
 
 
-def make_record(view: View, outcome: QueryOutcome, error: StageError | Exception | None) -> dict[str, Any]:
-    """The results.jsonl line of one query (see DESIGN.md and lsgsfw.eval.records)."""
+def query_record(view: View, outcome: QueryOutcome, error: Exception | None) -> dict[str, Any]:
+    """The results.jsonl line of one query (format: :mod:`lsgsfw.eval.records`)."""
+    from .eval.records import make_record
+
     gt = view.cam_from_world
-    phases = {}
-    for phase, pose in sorted(outcome.poses.items()):
-        qvec, tvec = pose_to_qvec_tvec(pose)
-        entry: dict[str, Any] = {"qvec": qvec, "tvec": tvec, "rotation_error_deg": None, "center_error": None}
-        if gt is not None:
-            entry["rotation_error_deg"] = float(rotation_error_deg(pose, gt))
-            entry["center_error"] = float(center_error(pose, gt))
-        phases[str(phase)] = entry
     history = None
     if outcome.refine is not None and gt is not None:
-        poses = outcome.refine.pose_history.double()
+        poses = outcome.refine.pose_history.double()  # [T, 4, 4]
         history = {
             "rotation_error_deg": rotation_error_deg(poses, gt.expand_as(poses)).tolist(),
             "center_error": center_error(poses, gt.expand_as(poses)).tolist(),
         }
-    gt_entry = None
-    if gt is not None:
-        qvec, tvec = pose_to_qvec_tvec(gt)
-        gt_entry = {"qvec": qvec, "tvec": tvec}
-    return {
-        "name": view.name,
-        "status": "ok" if error is None else "failed",
-        "error": None if error is None else str(error),
-        "failed_stage": getattr(error, "stage", None) if error is not None else None,
-        "phases": phases,
-        "gt": gt_entry,
-        "timings": outcome.timings,
-        "refine_history": history,
-        "metadata": dict(view.metadata),
-        "diagnostics": outcome.diagnostics,
-    }
+    return make_record(
+        view.name, outcome.poses, gt,
+        status="ok" if error is None else "failed",
+        error=None if error is None else f"{type(error).__name__}: {error}" if not isinstance(error, StageError) else str(error),
+        failed_stage=getattr(error, "stage", None) if error is not None else None,
+        timings=outcome.timings, refine_history=history, metadata=view.metadata, diagnostics=outcome.diagnostics,
+    )
 
 
 def write_estimated_poses(path: Path, records: list[dict[str, Any]], camera_ids: dict[str, int]) -> None:
@@ -205,7 +190,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
             error = unexpected
             outcome.diagnostics["traceback"] = traceback.format_exc(limit=6)
             log.warning("query %s failed: %s", view.name, unexpected)
-        record = make_record(view, outcome, error)
+        record = query_record(view, outcome, error)
         append_record(results_path, record)
         final = record["phases"].get(str(max(outcome.poses))) if outcome.poses else None
         if final and final["center_error"] is not None:
@@ -227,14 +212,12 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _objective(summary: dict[str, Any]) -> float | None:
-    """A scalar for sweepers: recall of the last phase at the tightest threshold (if known)."""
-    try:
-        phases = summary["phases"]
-        last = phases[max(phases, key=int)]
-        recalls = last["recall"]
-        return float(list(recalls.values())[-1])
-    except (KeyError, ValueError, TypeError, IndexError, AttributeError):
+    """A scalar for sweepers: recall of the final phase at the last (tightest) threshold."""
+    final = summary.get("phases", {}).get(str(summary.get("final_phase")))
+    if not final or not final.get("recall"):
         return None
+    value = final["recall"][-1]["recall"]
+    return None if value is None else float(value)
 
 
 def _split_images(records, queries, scene, stages: Stages, count: int, run_dir: Path):

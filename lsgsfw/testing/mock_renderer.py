@@ -17,11 +17,18 @@ from ..interfaces import Renderer
 from ..types import Camera, GaussianScene, RenderOutput
 
 
-def plane_texture(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """RGB ``[..., 3]`` in [0, 1] of the mock ground at world coordinates ``x, y`` ``[...]``."""
+def plane_texture(x: torch.Tensor, y: torch.Tensor, detail: bool = False) -> torch.Tensor:
+    """RGB ``[..., 3]`` in [0, 1] of the mock ground at world coordinates ``x, y`` ``[...]``.
+
+    The smooth base texture gives photometric losses a wide basin. ``detail`` adds products of
+    higher-frequency waves: blob- and corner-like structure that feature detectors (SIFT) need.
+    """
     r = 0.5 + 0.25 * torch.sin(0.9 * x + 0.3) * torch.cos(0.7 * y) + 0.2 * torch.sin(2.3 * x + 1.7 * y)
     g = 0.5 + 0.3 * torch.cos(0.5 * x - 1.1 * y + 0.5) + 0.15 * torch.sin(3.1 * y)
     b = 0.5 + 0.25 * torch.sin(1.3 * x * 0.8 + 0.4 * y) * torch.sin(0.6 * y + 2.0) + 0.15 * torch.cos(2.7 * x)
+    if detail:
+        waves = torch.sin(7.0 * x + 0.5) * torch.cos(6.0 * y - 0.3) + 0.6 * torch.sin(4.3 * x - 5.1 * y) * torch.cos(3.7 * x + 2.9 * y)
+        r, g, b = 0.8 * r + 0.1 + 0.15 * waves, 0.8 * g + 0.1 + 0.12 * waves, 0.8 * b + 0.1 - 0.1 * waves
     return torch.stack([r, g, b], dim=-1).clamp(0.0, 1.0)
 
 
@@ -32,8 +39,9 @@ class MockRenderer(Renderer):
     the background colour.
     """
 
-    def __init__(self, extent: float = math.inf) -> None:
+    def __init__(self, extent: float = math.inf, detail: bool = False) -> None:
         self.extent = extent  # |x|, |y| beyond this are empty (alpha 0)
+        self.detail = detail  # high-frequency texture for feature-based components
         self.calls = 0
 
     def render(
@@ -62,7 +70,7 @@ class MockRenderer(Renderer):
         valid = (s > 0) & (hit[..., 0].abs() <= self.extent) & (hit[..., 1].abs() <= self.extent)
         alpha = valid.to(dtype)
         bg = torch.zeros(3, dtype=dtype) if background is None else background.to(dtype)
-        rgb = torch.where(valid[..., None], plane_texture(hit[..., 0], hit[..., 1]), bg)
+        rgb = torch.where(valid[..., None], plane_texture(hit[..., 0], hit[..., 1], self.detail), bg)
         depth = torch.where(valid, s, torch.zeros_like(s))
         shape = cam_from_world.shape[:-2]
         return RenderOutput(

@@ -1,0 +1,79 @@
+"""The three phases on the mock renderer's textured plane, with the real default plugins."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from lsgsfw.geometry import center_error, look_at, rotation_error_deg
+from lsgsfw.localizer import Localizer, QueryOutcome, StageError, Stages
+from lsgsfw.plugin import get_registry
+from lsgsfw.testing import MockRenderer, ground_grid_scene, tiny_camera
+from lsgsfw.types import View
+
+
+def _pose(x: float, y: float, height: float = 4.0, yaw_deg: float = 0.0) -> torch.Tensor:
+    yaw = math.radians(yaw_deg)
+    up = torch.tensor([math.sin(yaw), math.cos(yaw), 0.0])
+    return look_at(torch.tensor([x, y, height]), torch.tensor([x + 0.3, y + 0.2, 0.0]), up=up)
+
+
+def _component(kind: str, name: str, **overrides):
+    entry = get_registry().get(kind, name)
+    cfg = OmegaConf.merge(OmegaConf.structured(entry.schema), overrides)
+    return get_registry().create(kind, cfg)
+
+
+@pytest.fixture(scope="module")
+def setting():
+    renderer = MockRenderer(detail=True)  # SIFT needs corners
+    camera = tiny_camera(192, 144, fov_deg=70)
+    database = []
+    for index, (x, y) in enumerate([(i * 1.5, j * 1.5) for i in range(3) for j in range(3)]):
+        pose = _pose(x, y)
+        image = renderer.render(None, camera, pose).rgb.float()
+        database.append(View(f"db_{index:02d}", camera, pose, image=image))
+    return renderer, camera, database
+
+
+def test_three_phases_improve_on_the_mock_plane(setting):
+    renderer, camera, database = setting
+    stages = Stages(
+        renderer=renderer,
+        retriever=_component("retriever", "anyloc", db_augmentation=False, num_clusters=8, image_size=0),
+        relpose=_component("relpose", "opencv"),
+        searcher=_component("searcher", "photometric"),
+        refiner=_component("refiner", "laplacian", iterations=80),
+    )
+    stages.retriever.build(database)
+    scene = ground_grid_scene()  # ignored by the mock renderer; the localizer only passes it on
+    localizer = Localizer(stages, scene)
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    query = renderer.render(None, camera, gt).rgb.float()
+    outcome = localizer.localize(query, camera, QueryOutcome())
+    errors = {phase: (float(rotation_error_deg(p, gt)), float(center_error(p, gt))) for phase, p in outcome.poses.items()}
+    assert set(errors) == {1, 2, 3}
+    assert errors[3][1] < errors[1][1] and errors[3][0] < errors[1][0]
+    assert errors[3][1] < 0.1 and errors[3][0] < 0.5, errors
+    assert {"retrieval", "relpose", "search", "refine", "total"} <= set(outcome.timings)
+
+
+def test_a_failing_stage_keeps_the_earlier_phases(setting):
+    renderer, camera, database = setting
+
+    class BrokenSearcher(type(_component("searcher", "photometric"))):
+        def search(self, problem, scene, renderer):
+            raise StageError("search", "planted failure")
+
+    searcher = BrokenSearcher(OmegaConf.structured(get_registry().get("searcher", "photometric").schema))
+    stages = Stages(renderer, _component("retriever", "anyloc", db_augmentation=False, num_clusters=8, image_size=0),
+                    _component("relpose", "opencv"), searcher, None)
+    stages.retriever.build(database)
+    outcome = QueryOutcome()
+    with pytest.raises(StageError, match="planted failure"):
+        Localizer(stages, ground_grid_scene()).localize(database[4].image, camera, outcome)
+    assert 1 in outcome.poses and 2 not in outcome.poses
+    assert all("planted failure" in c["error"] for c in outcome.diagnostics["candidates"])
