@@ -1,4 +1,22 @@
 # @package _global_
-# The paper's settings (LSGS-Loc, Sec. IV): top-3 retrieval with DB augmentation, 1D photometric
-# search (gamma 0.2..2.0, Ns=30, alpha 0.8, beta 0.2), 200 Adam iterations with the Laplacian mask.
+# The paper's settings (LSGS-Loc, Sec. IV-A): top-3 retrieval with DB augmentation, the 1D
+# photometric search (gamma 0.2 .. 2.0, Ns = 30, alpha 0.8, beta 0.2), 200 Adam iterations
+# (lr 0.018, cosine annealing) with the Laplacian mask.
 experiment_name: paper
+retriever:
+  top_k: 3
+  db_augmentation: true
+searcher:
+  variant: paper
+  gamma_min: 0.2
+  gamma_max: 2.0
+  num_steps: 30
+  alpha: 0.8
+  beta: 0.2
+refiner:
+  iterations: 200
+  lr: 0.018
+  cosine_annealing: true
+  mask: laplacian
+pipeline:
+  phases: 3

@@ -1,0 +1,15 @@
+# @package _global_
+# The authors' released code (see DESIGN.md, "Where the authors' released code differs"):
+# top-1 retrieval without rendered database views, point-cloud reprojection search with the
+# sliding-window vote, Adam lr 1.8e-3 with patience 50, the 10x10 variance mask with the 50 % rule.
+experiment_name: authors_code
+retriever:
+  top_k: 1
+  db_augmentation: false
+searcher:
+  variant: authors
+refiner:
+  lr: 0.0018
+  mask: authors_variance
+  early_stopping: true
+  patience: 50
