@@ -244,3 +244,20 @@ def test_config_errors_name_the_problem(tmp_path):
 def test_camera_centres_match_geometry():
     poses = plan_flight(PRESETS["tiny"], np.random.default_rng(1))
     np.testing.assert_allclose(camera_centres(poses), camera_center(poses).numpy(), atol=1e-9)
+
+
+def test_hydra_config_selects_preset_overrides_and_cache(tmp_path):
+    from hydra import compose, initialize_config_module
+
+    from lsgsfw.config import store_framework_configs
+    from lsgsfw.data.synthetic_uav.loader import resolve_cache_dir
+    from lsgsfw.plugin import get_plugin_system
+
+    store_framework_configs()
+    get_plugin_system()
+    with initialize_config_module("lsgsfw_conf", version_base="1.3"):
+        cfg = compose("config", overrides=["dataset=synthetic_uav", "dataset.preset=tiny", "dataset.tilt_deg=0", f"cache_dir={tmp_path}"])
+    preset, params = params_from_config(cfg.dataset)
+    assert (preset, params.tilt_deg, params.num_frames) == ("tiny", 0.0, PRESETS["tiny"].num_frames)
+    assert resolve_cache_dir(cfg.dataset) == tmp_path / "synthetic_uav"
+    assert resolve_cache_dir(SyntheticUAVConfig()).name == "synthetic_uav"  # bare dataclass: env / home fallback

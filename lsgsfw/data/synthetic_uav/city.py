@@ -184,8 +184,8 @@ def _make_building(lot: tuple[float, float, float, float], max_height: float, pa
 
 def _roof_equipment(building: Building, rng: np.random.Generator) -> list[Box]:
     boxes = []
-    count = int(rng.integers(0, 2 + int(building.footprint_area // 150)))
-    for _ in range(min(count, 5)):
+    count = int(rng.integers(1, 2 + int(building.footprint_area // 80)))
+    for _ in range(min(count, 8)):
         size = rng.uniform([1.2, 1.2, 0.8], [3.5, 3.5, 2.0])
         x = rng.uniform(building.x0 + 1.0, building.x1 - 1.0 - size[0])
         y = rng.uniform(building.y0 + 1.0, building.y1 - 1.0 - size[1])

@@ -241,12 +241,20 @@ def roof_albedo(x: np.ndarray, y: np.ndarray, building: "Building") -> np.ndarra
     if building.roof == ROOF_GREEN:
         colour = grass(x, y, seed) * 0.9
     elif building.roof == ROOF_MEMBRANE:
-        tone = 0.68 + 0.05 * fbm(x, y, 0.2, 2, seed) + 0.04 * (value_noise(x, y, 3.0, seed + 1) - 0.5)
-        tone = np.where(stripe(x, 1.0, 0.06), tone * 0.85, tone)  # welded seams
+        # Membrane sheets 2 m wide of slightly different tone, welded seams, dirt.
+        tone = 0.64 + 0.08 * cell_random(x, y, 2.0, 9.0, seed) + 0.05 * fbm(x, y, 0.2, 2, seed) + 0.05 * (value_noise(x, y, 3.0, seed + 1) - 0.5)
+        tone = np.where(stripe(x, 2.0, 0.2), tone * 0.8, tone)
         colour = tone[:, None] * _rgb(0.98, 0.98, 1.0)
     else:
-        tone = 0.46 + 0.1 * (value_noise(x, y, 3.3, seed) - 0.5) + 0.06 * fbm(x, y, 0.25, 2, seed + 1)
+        # Gravel ballast with a grid of concrete walkway pavers.
+        tone = 0.44 + 0.14 * (value_noise(x, y, 3.3, seed) - 0.5) + 0.08 * fbm(x, y, 0.25, 2, seed + 1)
         colour = tone[:, None] * _rgb(1.0, 0.97, 0.92)
+        walkway = stripe(x - building.x0, 9.0, 1.2, offset=3.0) | stripe(y - building.y0, 9.0, 1.2, offset=3.0)
+        paver = 0.62 + 0.1 * cell_random(x, y, 0.6, 0.6, seed + 5)
+        paver = np.where(stripe(x, 0.6, 0.08) | stripe(y, 0.6, 0.08), paver * 0.8, paver)
+        colour[walkway] = paver[walkway, None] * _rgb(1.0, 0.99, 0.96)
+    drains = (np.hypot(np.mod(x - building.x0, 7.0) - 3.5, np.mod(y - building.y0, 7.0) - 3.5) < 0.35)
+    colour[drains] *= 0.45
     stains = np.clip((fbm(x, y, 0.1, 2, seed + 2) - 0.12) * 2.0, 0.0, 0.3)
     colour = colour * (1.0 - stains)[:, None]
 
