@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 # Bump whenever the generated data would change for the same parameters.
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 
 @dataclass(frozen=True)
