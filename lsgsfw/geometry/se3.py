@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .so3 import hat, quat_slerp, quat_to_rotmat, rotation_angle_deg, rotmat_to_quat, so3_exp
+from .so3 import hat, one_minus_cos_over_theta2, quat_slerp, quat_to_rotmat, rotation_angle_deg, rotmat_to_quat, so3_exp
 
 
 def make_pose(R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -61,7 +61,7 @@ def se3_exp(xi: torch.Tensor) -> torch.Tensor:
     small = theta2 < 1e-8
     theta2_safe = torch.where(small, torch.ones_like(theta2), theta2)
     theta = theta2_safe.sqrt()
-    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(theta)) / theta2_safe)
+    b = torch.where(small, 0.5 - theta2 / 24.0, one_minus_cos_over_theta2(theta))
     c = torch.where(small, 1.0 / 6.0 - theta2 / 120.0, (theta - torch.sin(theta)) / (theta2_safe * theta))
     K = hat(phi)
     eye = torch.eye(3, dtype=xi.dtype, device=xi.device).expand_as(K)
@@ -105,7 +105,7 @@ def look_at(center: torch.Tensor, target: torch.Tensor, up: torch.Tensor | None 
     up = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64) if up is None else torch.as_tensor(up, dtype=torch.float64)
     z = target - center
     z = z / z.norm()
-    x = torch.linalg.cross(z, -up)
+    x = torch.linalg.cross(z, up)  # image right; then y = z x x points to image down, i.e. -up
     if x.norm() < 1e-9:  # looking along up: pick any perpendicular x
         x = torch.linalg.cross(z, torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64))
     x = x / x.norm()

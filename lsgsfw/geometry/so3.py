@@ -23,10 +23,19 @@ def so3_exp(phi: torch.Tensor) -> torch.Tensor:
     theta2_safe = torch.where(small, torch.ones_like(theta2), theta2)
     theta = theta2_safe.sqrt()
     a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(theta) / theta)
-    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(theta)) / theta2_safe)
+    b = torch.where(small, 0.5 - theta2 / 24.0, one_minus_cos_over_theta2(theta))
     K = hat(phi)
     eye = torch.eye(3, dtype=phi.dtype, device=phi.device).expand_as(K)
     return eye + a * K + b * (K @ K)
+
+
+def one_minus_cos_over_theta2(theta: torch.Tensor) -> torch.Tensor:
+    """``(1 - cos t) / t^2`` as ``0.5 * (sin(t/2) / (t/2))^2``, which does not cancel for small ``t``.
+
+    (``1 - cos t`` loses all digits in float32 below t ~ 1e-3; the half-angle form keeps them.)
+    """
+    half = 0.5 * theta
+    return 0.5 * (torch.sin(half) / half) ** 2
 
 
 def so3_log(R: torch.Tensor) -> torch.Tensor:
@@ -42,9 +51,9 @@ def quat_to_axis_angle(quat: torch.Tensor) -> torch.Tensor:
     w, xyz = quat[..., 0], quat[..., 1:]
     s = xyz.norm(dim=-1)
     angle = 2.0 * torch.atan2(s, w)
-    # angle / sin(angle / 2), with the series 2 + angle^2 / 12 near zero
+    # angle / sin(angle / 2) = 2 atan(s / w) / s, with the series (2 / w) (1 - s^2 / (3 w^2)) near zero
     small = s < 1e-6
-    factor = torch.where(small, 2.0 / w.clamp_min(1e-12) * (1.0 + s * s / (3.0 * w.clamp_min(1e-12) ** 2)),
+    factor = torch.where(small, 2.0 / w.clamp_min(1e-12) * (1.0 - s * s / (3.0 * w.clamp_min(1e-12) ** 2)),
                          angle / torch.where(small, torch.ones_like(s), s))
     return xyz * factor[..., None]
 
