@@ -18,10 +18,14 @@ with the suffix sum as a reverse cumulative sum along ``K``.
 
 from __future__ import annotations
 
+import math
+
 import torch
+import torch.nn.functional as F
 
 ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
 ALPHA_MAX = 0.99
+LOG_ALPHA_MAX = math.log(ALPHA_MAX)
 TRANSMITTANCE_MIN = 1e-4  # a fragment that would push T to or below this ends the pixel's compositing
 
 
@@ -46,6 +50,11 @@ def exponent_coefficients(
     return torch.stack([const, a * mx + b * my, b * mx + c * my, -ha, -b, -hc], -1)
 
 
+def _below(value: float, dtype: torch.dtype) -> float:
+    """The largest ``dtype`` number below ``value``: ``threshold(x, _below(v), 0)`` keeps ``x >= v``."""
+    return torch.nextafter(torch.tensor(value, dtype=dtype), torch.tensor(0.0, dtype=dtype)).item()
+
+
 class CompositeBlocks(torch.autograd.Function):
     """``out [T, P, F] = sum_k w[t, k, p] f[t, k, :]`` from ``coef [T, K, 6]``, ``basis [P, 6]``, ``features [T, K, F]``."""
 
@@ -53,30 +62,29 @@ class CompositeBlocks(torch.autograd.Function):
     def forward(ctx, coef, basis, features):
         T, K, _ = coef.shape
         P = basis.shape[0]
-        vis = torch.matmul(coef.reshape(T * K, 6), basis.T).reshape(T, K, P).exp_()  # o exp(-sigma)
-        alpha = vis.clamp(max=ALPHA_MAX).masked_fill_(vis < ALPHA_MIN, 0.0)
-        del vis
-        t_incl = torch.cumprod(1.0 - alpha, dim=1)  # transmittance after each Gaussian
-        t_used = torch.empty_like(t_incl)  # transmittance before it; 0 from the early stop on
-        t_used[:, :1] = 1.0
-        t_used[:, 1:] = t_incl[:, :-1]
-        t_used.masked_fill_(t_incl <= TRANSMITTANCE_MIN, 0.0)
-        del t_incl
-        out = torch.bmm((alpha * t_used).transpose(1, 2), features)  # [T, P, F]
-        ctx.save_for_backward(basis, features, alpha, t_used)
+        exponent = torch.mm(coef.reshape(T * K, 6), basis.t()).reshape(T, K, P)
+        # alpha = min(0.99, o exp(-sigma)), 0 below 1/255 (the clamp is taken on the exponent)
+        alpha = F.threshold(exponent.clamp_(max=LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0)
+        one_minus = 1.0 - alpha
+        t_incl = torch.cumprod(one_minus, dim=1)  # transmittance after each Gaussian
+        # transmittance before each Gaussian, 0 from the early stop on (T is non-increasing along K)
+        t_used = F.threshold(t_incl, TRANSMITTANCE_MIN, 0.0).div_(one_minus)
+        weight = t_used.mul_(alpha)  # [T, K, P]
+        out = torch.bmm(weight.transpose(1, 2), features)  # [T, P, F]
+        ctx.save_for_backward(basis, features, alpha, weight)
         return out
 
     @staticmethod
     def backward(ctx, grad_out):
-        basis, features, alpha, t_used = ctx.saved_tensors
+        basis, features, alpha, weight = ctx.saved_tensors
         T, K, P = alpha.shape
-        weight = alpha * t_used
         grad_features = torch.bmm(weight, grad_out)  # [T, K, F]
         contrib = torch.bmm(features, grad_out.transpose(1, 2)).mul_(weight)  # [T, K, P]: w (f . g)
-        suffix = torch.cumsum(contrib, dim=1)
-        suffix = suffix[:, -1:, :] - suffix  # sum over the Gaussians behind, same pixel
-        # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = vis
+        scan = torch.cumsum(contrib, dim=1)
+        total = scan[:, -1:, :].clone()
+        suffix = scan.neg_().add_(total)  # sum over the Gaussians behind, same pixel (in place)
+        # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
         # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
         d_exponent = contrib.sub_(suffix.mul_(alpha / (1.0 - alpha))).masked_fill_(alpha >= ALPHA_MAX, 0.0)
-        grad_coef = torch.matmul(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
+        grad_coef = torch.mm(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
         return grad_coef, None, grad_features

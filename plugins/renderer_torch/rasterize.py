@@ -102,8 +102,15 @@ def rasterize(
     P = tile_size * tile_size
     dtype, device = proj.means2d.dtype, proj.means2d.device
     basis = tile_basis(tile_size, dtype, device)  # [P, 6]
-    features = torch.cat([proj.colors, proj.depths[:, None], torch.ones_like(proj.depths[:, None])], -1)  # [M, 5]
-    log_opacities = torch.log(proj.opacities)
+    # everything a block needs per Gaussian in one table, plus a last row for padding slots
+    # (opacity exp(-1e4) = 0): one gather per block
+    table = torch.cat(
+        [proj.means2d, proj.conics, torch.log(proj.opacities)[:, None], proj.colors, proj.depths[:, None],
+         torch.ones_like(proj.depths[:, None])], -1,
+    )  # [M, 11]
+    padding_row = torch.zeros(1, table.shape[1], dtype=dtype, device=device)
+    padding_row[0, 5] = -1e4
+    table = torch.cat([table, padding_row])
 
     with torch.no_grad():
         counts = torch.bincount(isect.tile, minlength=num_tiles)  # [num_tiles]
@@ -111,24 +118,24 @@ def rasterize(
         tile_order = torch.argsort(counts, descending=True, stable=True)
         counts_sorted = counts[tile_order].cpu().numpy()
         nonempty = int((counts_sorted > 0).sum())
-    outs, out_tiles = [], []
+        pair_or_pad = torch.cat([isect.pair, torch.tensor([len(proj)], device=device)])  # index R: the padding row
+        local = tile_order % (tiles_x * tiles_y)
+        centres = torch.stack([(local % tiles_x).to(dtype), (local // tiles_x).to(dtype)], -1) * tile_size + 0.5 * tile_size
+    outs = []
     for start, end in _blocks(counts_sorted[:nonempty], P, chunk_elements):
         tiles = tile_order[start:end]  # [T]
         k = int(counts_sorted[start])
-        slot = torch.arange(k, device=device)
-        present = slot[None, :] < counts[tiles][:, None]  # [T, K]
-        rows = torch.where(present, first[tiles][:, None] + slot[None, :], torch.zeros_like(present, dtype=torch.long))
-        pair = isect.pair[rows]  # [T, K]
-        local = tiles % (tiles_x * tiles_y)
-        centre = torch.stack([(local % tiles_x).to(dtype), (local // tiles_x).to(dtype)], -1) * tile_size + 0.5 * tile_size
-        coef = exponent_coefficients(proj.means2d[pair] - centre[:, None, :], proj.conics[pair], log_opacities[pair])
-        # padding slots: exponent -1e4, i.e. alpha 0
-        coef = torch.where(present[..., None], coef, torch.tensor([-1e4, 0, 0, 0, 0, 0], dtype=dtype, device=device))
-        outs.append(CompositeBlocks.apply(coef, basis, features[pair]))  # [T, P, 5]
-        out_tiles.append(tiles)
+        with torch.no_grad():
+            slot = torch.arange(k, device=device)
+            rows = first[tiles][:, None] + slot[None, :]  # [T, K]
+            rows = torch.where(slot[None, :] < counts[tiles][:, None], rows, len(isect.pair))
+            pair = pair_or_pad.index_select(0, rows.reshape(-1))
+        g = table.index_select(0, pair).reshape(end - start, k, -1)  # [T, K, 11]
+        coef = exponent_coefficients(g[..., 0:2] - centres[start:end, None, :], g[..., 2:5], g[..., 5])
+        outs.append(CompositeBlocks.apply(coef, basis, g[..., 6:]))  # [T, P, 5]
     acc = torch.zeros(num_tiles, P, 5, dtype=dtype, device=device)
     if outs:
-        acc = acc.index_copy(0, torch.cat(out_tiles), torch.cat(outs))
+        acc = acc.index_copy(0, tile_order[:nonempty], torch.cat(outs))
     img = acc.reshape(num_poses, tiles_y, tiles_x, tile_size, tile_size, 5)
     img = img.permute(0, 1, 3, 2, 4, 5).reshape(num_poses, tiles_y * tile_size, tiles_x * tile_size, 5)
     img = img[:, :height, :width]
