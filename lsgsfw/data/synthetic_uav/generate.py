@@ -15,6 +15,7 @@ sensor noise and JPEG compression. Scene units are metres.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -197,10 +198,18 @@ def generate_synthetic_uav(
         },
         "map_degradation": {**degraded.stats, "bad_region_centres": degraded.region_centres.round(3).tolist(), "bad_region_radius": degraded.region_radius},
         "layout": _jsonable(city.layout.summary()),
+        "renderer": _renderer_info(renderer),
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }
     (out_dir / META_FILE).write_text(json.dumps(meta, indent=1))
     return out_dir
+
+
+def _renderer_info(renderer: Renderer) -> dict[str, Any]:
+    """Which renderer made the images, with its options (provenance; not part of the cache key)."""
+    cfg = getattr(renderer, "cfg", None)
+    config = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type) else {}
+    return {"class": f"{type(renderer).__module__}.{type(renderer).__qualname__}", "config": _jsonable(config)}
 
 
 def _jsonable(value: Any) -> Any:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -116,6 +117,9 @@ class SyntheticUAVParams:
             (self.exposure_min <= self.exposure_max and self.gamma_min <= self.gamma_max, "photometric ranges must be ordered"),
             (1 <= self.jpeg_quality_min <= self.jpeg_quality_max <= 100, "jpeg qualities must be ordered within 1..100"),
         ]
+        focal = self.focal_px if self.focal_px > 0 else 0.5 * self.image_width / math.tan(math.radians(self.fov_deg) / 2)
+        top_ray_deg = self.tilt_deg + 3 * self.tilt_jitter_deg + math.degrees(math.atan(0.5 * self.image_height / focal))
+        checks.append((top_ray_deg < 80.0, f"tilt_deg {self.tilt_deg} with this field of view sees (nearly) the horizon; lower the tilt"))
         for ok, message in checks:
             if not ok:
                 raise ValueError(f"synthetic_uav parameters: {message}")
