@@ -37,6 +37,35 @@ class TileIntersections:
 
 
 @torch.no_grad()
+def _ellipse_touches_tile(
+    proj: ProjectedGaussians, pair: torch.Tensor, x0: torch.Tensor, y0: torch.Tensor, tile_size: int
+) -> torch.Tensor:
+    """``[R]`` bool: does the alpha >= 1/255 ellipse of Gaussian ``pair`` reach a pixel centre of the tile at (x0, y0)?
+
+    The minimum of ``sigma = d^T conic d / 2`` over the rectangle of the tile's pixel centres is 0
+    when the mean is inside, else it lies on one of the four edges, where sigma is a 1D quadratic
+    minimised in closed form. Conservative by a small slack (float rounding).
+    """
+    table = torch.cat([proj.means2d.detach(), proj.conics.detach(), torch.log(255.0 * proj.opacities.detach())[:, None]], -1)
+    mx, my, a, b, c, limit = table.index_select(0, pair).unbind(-1)  # sigma <= limit where alpha >= 1/255
+    lo_x = x0.to(mx.dtype) + 0.5 - mx  # pixel-centre rectangle relative to the mean
+    lo_y = y0.to(mx.dtype) + 0.5 - my
+    hi_x = lo_x + (tile_size - 1)
+    hi_y = lo_y + (tile_size - 1)
+
+    def sigma(dx, dy):
+        return 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy
+
+    best = torch.full_like(mx, float("inf"))
+    for dx in (lo_x, hi_x):  # vertical edges: minimise over dy
+        best = torch.minimum(best, sigma(dx, torch.maximum(torch.minimum(-b * dx / c, hi_y), lo_y)))
+    for dy in (lo_y, hi_y):  # horizontal edges: minimise over dx
+        best = torch.minimum(best, sigma(torch.maximum(torch.minimum(-b * dy / a, hi_x), lo_x), dy))
+    inside = (lo_x <= 0) & (hi_x >= 0) & (lo_y <= 0) & (hi_y >= 0)
+    return inside | (best <= limit * (1 + 1e-5) + 1e-5)
+
+
+@torch.no_grad()
 def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int) -> TileIntersections:
     """Duplicate each projected Gaussian per touched tile and sort by (pose, tile, depth)."""
     tiles_x = (width + tile_size - 1) // tile_size
@@ -58,16 +87,21 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     nx = tx1 - tx0 + 1
     ny = ty1 - ty0 + 1
     counts = nx * ny  # [M]
-    pair = torch.repeat_interleave(torch.arange(m, device=device), counts)  # [R]
-    first = torch.cumsum(counts, 0) - counts
-    local = torch.arange(pair.shape[0], device=device) - first[pair]
-    tx = tx0[pair] + local % nx[pair]
-    ty = ty0[pair] + local // nx[pair]
-    tile = proj.pose_index[pair] * (tiles_x * tiles_y) + ty * tiles_x + tx
     depth_rank = torch.empty(m, dtype=torch.long, device=device)
     depth_rank[torch.argsort(proj.depths.detach(), stable=True)] = torch.arange(m, device=device)
-    key = tile * m + depth_rank[pair]
-    order = torch.argsort(key)
+    first = torch.cumsum(counts, 0) - counts
+    base_tile = proj.pose_index * (tiles_x * tiles_y) + ty0 * tiles_x + tx0  # first tile of each box
+    per_pair = torch.stack([first, nx, base_tile, depth_rank, tx0, ty0], -1)  # [M, 6], gathered once per row
+    pair = torch.repeat_interleave(torch.arange(m, device=device), counts)  # [R]
+    first_r, nx_r, base_r, rank_r, tx0_r, ty0_r = per_pair.index_select(0, pair).unbind(-1)
+    local = torch.arange(pair.shape[0], device=device) - first_r  # index inside the box, row-major
+    # local // nx in floating point: exact for these small integers and much faster than integer division
+    row_in_box = torch.floor(local.to(torch.float64) / nx_r.to(torch.float64)).long()
+    col_in_box = local - row_in_box * nx_r
+    touches = _ellipse_touches_tile(proj, pair, (tx0_r + col_in_box) * tile_size, (ty0_r + row_in_box) * tile_size, tile_size)
+    pair, rank_r = pair[touches], rank_r[touches]
+    tile = (base_r + row_in_box * tiles_x + col_in_box)[touches]
+    order = torch.argsort(tile * m + rank_r)
     return TileIntersections(tile[order], pair[order], tiles_x, tiles_y)
 
 
