@@ -92,8 +92,29 @@ def bench_synthetic(preset: str, cache_dir: Path) -> None:
     evaluate_retrieval(dataset.database, queries, scene, renderer, cache_dir / "retrieval")
 
 
+def pose_oracle(poses: list[torch.Tensor], queries) -> tuple[float, float]:
+    """Best achievable retrieval: share of queries with some database pose within (2 deg, 20 m),
+    and the mean distance to the nearest database centre."""
+    within, nearest = 0, []
+    for query in queries:
+        gt = query.cam_from_world.double()
+        errors = [(float((camera_center(p.double()) - camera_center(gt)).norm()), float(rotation_error_deg(p.double(), gt))) for p in poses]
+        within += any(d <= 20.0 and r <= 2.0 for d, r in errors)
+        nearest.append(min(d for d, _ in errors))
+    return within / len(queries), statistics.mean(nearest)
+
+
 def evaluate_retrieval(database, queries, scene, renderer, cache_dir: Path) -> None:
     """Recall@1 within (2 deg, 20 m) and distances to the retrieved views, without and with DB Aug."""
+    from lsgsfw.geometry import pose_midpoint
+
+    ordered = sorted(database, key=lambda v: v.name)
+    real_poses = [v.cam_from_world for v in ordered]
+    midpoints = [pose_midpoint(a.double(), b.double()) for a, b in zip(real_poses[:-1], real_poses[1:])]
+    for label, poses in (("w/o DB Aug.", real_poses), ("with DB Aug.", real_poses + midpoints)):
+        share, distance = pose_oracle(poses, queries)
+        print(f"pose oracle {label}: {100 * share:.1f} % of queries have a database pose within (2 deg, 20 m); "
+              f"mean distance to the nearest database centre {distance:.2f} m")
     for augmentation in (False, True):
         cfg = OmegaConf.merge(OmegaConf.structured(AnyLocRetrieverConfig), {"db_augmentation": augmentation})
         retriever = AnyLocRetriever(cfg)
