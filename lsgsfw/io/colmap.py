@@ -509,29 +509,49 @@ def read_images_binary(path: str | Path) -> dict[int, ColmapImage]:
     return images
 
 
+_POINT3D_HEADER = np.dtype([("id", "<u8"), ("xyz", "<f8", (3,)), ("rgb", "u1", (3,)), ("error", "<f8"), ("track_length", "<u8")])
+
+
 def read_points3D_binary(path: str | Path) -> dict[int, ColmapPoint3D]:
+    """``points3D.bin``. Records have variable length (the track), so one cheap pass finds the record
+    offsets; headers and tracks are then gathered with numpy in bulk."""
     path = Path(path)
     reader = _Reader(path)
-    points = {}
     (count,) = reader.unpack("<Q")
-    header = struct.Struct("<Q3d3BdQ")
     buffer = reader.buffer
-    for _ in range(count):
-        if reader.offset + header.size > len(buffer):
-            reader.unpack("<Q3d3BdQ")  # raises the truncation error
-        point_id, x, y, z, r, g, b, error, track_length = header.unpack_from(buffer, reader.offset)
-        reader.offset += header.size
-        track = reader.array("<i4", 2 * track_length).reshape(-1, 2)
-        points[point_id] = ColmapPoint3D(
-            point3D_id=point_id,
-            xyz=np.array([x, y, z]),
-            rgb=np.array([r, g, b], dtype=np.uint8),
-            error=error,
-            image_ids=track[:, 0],
-            point2D_idxs=track[:, 1],
-        )
+    header_size = _POINT3D_HEADER.itemsize  # 43 bytes, packed
+    offsets = np.empty(count, dtype=np.int64)
+    lengths = np.empty(count, dtype=np.int64)
+    length_at = struct.Struct("<Q")
+    offset = reader.offset
+    end = len(buffer)
+    for i in range(count):
+        if offset + header_size > end:
+            raise FormatError(path, f"truncated file: point {i} of {count} starts at offset {offset}, file has {end} bytes")
+        offsets[i] = offset
+        length = length_at.unpack_from(buffer, offset + header_size - 8)[0]
+        lengths[i] = length
+        offset += header_size + 8 * length
+    if offset > end:
+        raise FormatError(path, f"truncated file: the last track ends at offset {offset}, file has {end} bytes")
+    reader.offset = offset
     reader.finish()
-    return points
+
+    data = np.frombuffer(buffer, dtype=np.uint8)
+    headers = data[offsets[:, None] + np.arange(header_size)].copy().view(_POINT3D_HEADER).reshape(-1)  # [N]
+    # all track entries: (image_id, point2D_idx) int32 pairs, 8 bytes each, after each header
+    total = int(lengths.sum())
+    starts = np.repeat(offsets + header_size, lengths) + 8 * (np.arange(total) - np.repeat(np.cumsum(lengths) - lengths, lengths))
+    tracks = data[starts[:, None] + np.arange(8)].copy().view("<i4").reshape(-1, 2) if total else np.zeros((0, 2), np.int32)
+    image_ids, point2D_idxs = tracks[:, 0].copy(), tracks[:, 1].copy()
+    ends = np.cumsum(lengths).tolist()
+    begins = [0, *ends[:-1]]
+    ids, errors = headers["id"].tolist(), headers["error"].tolist()
+    xyz, rgb = list(headers["xyz"].astype(np.float64)), list(headers["rgb"].copy())  # row views
+    return {
+        ids[i]: ColmapPoint3D(ids[i], xyz[i], rgb[i], errors[i], image_ids[begins[i] : ends[i]], point2D_idxs[begins[i] : ends[i]])
+        for i in range(count)
+    }
 
 
 def write_cameras_binary(path: str | Path, cameras: dict[int, ColmapCamera]) -> None:
