@@ -182,6 +182,12 @@ def test_image_with_unknown_camera(tmp_path):
         read_model(tmp_path)
 
 
+@pytest.mark.parametrize("ext", [".bin", ".txt"])
+def test_empty_model_files(tmp_path, ext):
+    write_model(tmp_path, {}, {}, {}, ext=ext)
+    assert read_model(tmp_path) == ({}, {}, {})
+
+
 def test_points3D_optional(tmp_path):
     cameras, images, _ = random_model()
     write_model(tmp_path, cameras, images, {}, ext=".bin")
