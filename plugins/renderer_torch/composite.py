@@ -26,6 +26,7 @@ import torch.nn.functional as F
 ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
 ALPHA_MAX = 0.99
 LOG_ALPHA_MAX = math.log(ALPHA_MAX)
+EXPONENT_FLOOR = -30.0  # below log(1/255) and log(1e-4); exp of it is far from subnormal
 TRANSMITTANCE_MIN = 1e-4  # a fragment that would push T to or below this ends the pixel's compositing
 
 
@@ -63,10 +64,12 @@ class CompositeBlocks(torch.autograd.Function):
         T, K, _ = coef.shape
         P = basis.shape[0]
         exponent = torch.mm(coef.reshape(T * K, 6), basis.t()).reshape(T, K, P)
-        # alpha = min(0.99, o exp(-sigma)), 0 below 1/255 (the clamp is taken on the exponent)
-        alpha = F.threshold(exponent.clamp_(max=LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0)
+        # alpha = min(0.99, o exp(-sigma)), 0 below 1/255; the clamp is taken on the exponent, and its
+        # floor (far below log(1/255)) keeps exp away from subnormal numbers, which are very slow on CPUs
+        alpha = F.threshold(exponent.clamp_(EXPONENT_FLOOR, LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0)
         one_minus = 1.0 - alpha
-        t_incl = torch.cumprod(one_minus, dim=1)  # transmittance after each Gaussian
+        # transmittance after each Gaussian, by a scan in the log domain (cumprod would run into subnormals)
+        t_incl = torch.cumsum(torch.log(one_minus), dim=1).clamp_(min=EXPONENT_FLOOR).exp_()
         # transmittance before each Gaussian, 0 from the early stop on (T is non-increasing along K)
         t_used = F.threshold(t_incl, TRANSMITTANCE_MIN, 0.0).div_(one_minus)
         weight = t_used.mul_(alpha)  # [T, K, P]

@@ -16,7 +16,8 @@ class TorchRendererConfig:
             "antialiased" mode); off reproduces the original 3DGS rasterizer.
         sh_degree: SH bands used for colour; -1 = all bands the scene has.
         tile_size: tile edge in pixels; each (tile, Gaussian) pair evaluates ``tile_size^2`` pixels.
-        chunk_elements: (tile, Gaussian) x pixel evaluations per chunk; bounds peak memory.
+        chunk_elements: (tile, Gaussian) x pixel evaluations per compositing block; bounds peak
+            memory, and small blocks stay in the CPU caches (2^18 was fastest on a 2-core Xeon).
         cull_chunk: Gaussians per chunk of the first (cheap, gradient-free) culling pass.
     """
 
@@ -27,5 +28,5 @@ class TorchRendererConfig:
     antialiased: bool = False
     sh_degree: int = -1
     tile_size: int = 8
-    chunk_elements: int = 4_000_000
+    chunk_elements: int = 262_144
     cull_chunk: int = 1_000_000
