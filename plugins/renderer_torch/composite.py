@@ -56,38 +56,75 @@ def _below(value: float, dtype: torch.dtype) -> float:
     return torch.nextafter(torch.tensor(value, dtype=dtype), torch.tensor(0.0, dtype=dtype)).item()
 
 
+def _composite_forward(coef, basis, features):
+    """One block: ``coef [T, K, 6]``, ``features [T, K, F]`` -> (out ``[T, P, F]``, alpha, weight ``[T, K, P]``)."""
+    T, K, _ = coef.shape
+    P = basis.shape[0]
+    exponent = torch.mm(coef.reshape(T * K, 6), basis.t()).reshape(T, K, P)
+    # alpha = min(0.99, o exp(-sigma)), 0 below 1/255; the clamp is taken on the exponent, and its
+    # floor (far below log(1/255)) keeps exp away from subnormal numbers, which are very slow on CPUs
+    alpha = F.threshold(exponent.clamp_(EXPONENT_FLOOR, LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0)
+    one_minus = 1.0 - alpha
+    # transmittance after each Gaussian, by a scan in the log domain (cumprod would run into subnormals)
+    t_incl = torch.cumsum(torch.log(one_minus), dim=1).clamp_(min=EXPONENT_FLOOR).exp_()
+    # transmittance before each Gaussian, 0 from the early stop on (T is non-increasing along K)
+    t_used = F.threshold(t_incl, TRANSMITTANCE_MIN, 0.0).div_(one_minus)
+    weight = t_used.mul_(alpha)  # [T, K, P]
+    out = torch.bmm(weight.transpose(1, 2), features)  # [T, P, F]
+    return out, alpha, weight
+
+
+def _composite_backward(grad_out, basis, features, alpha, weight):
+    """One block: (grad of coef ``[T, K, 6]``, grad of features ``[T, K, F]``) from grad of out ``[T, P, F]``."""
+    T, K, P = alpha.shape
+    grad_features = torch.bmm(weight, grad_out)  # [T, K, F]
+    contrib = torch.bmm(features, grad_out.transpose(1, 2)).mul_(weight)  # [T, K, P]: w (f . g)
+    scan = torch.cumsum(contrib, dim=1)
+    total = scan[:, -1:, :].clone()
+    suffix = scan.neg_().add_(total)  # sum over the Gaussians behind, same pixel (in place)
+    # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
+    # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
+    d_exponent = contrib.sub_(suffix.mul_(alpha / (1.0 - alpha))).masked_fill_(alpha >= ALPHA_MAX, 0.0)
+    grad_coef = torch.mm(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
+    return grad_coef, grad_features
+
+
 class CompositeBlocks(torch.autograd.Function):
-    """``out [T, P, F] = sum_k w[t, k, p] f[t, k, :]`` from ``coef [T, K, 6]``, ``basis [P, 6]``, ``features [T, K, F]``."""
+    """Composite all blocks in one autograd node (so that the gradients of the per-slot inputs are
+    assembled once, not once per block).
+
+    Inputs: ``coef [S, 6]`` and ``features [S, F]`` of all slots, block after block, block ``b``
+    holding ``T_b x K_b`` slots in tile-major order; ``basis [P, 6]``; ``shapes``: the ``(T_b, K_b)``.
+    Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
+    """
 
     @staticmethod
-    def forward(ctx, coef, basis, features):
-        T, K, _ = coef.shape
-        P = basis.shape[0]
-        exponent = torch.mm(coef.reshape(T * K, 6), basis.t()).reshape(T, K, P)
-        # alpha = min(0.99, o exp(-sigma)), 0 below 1/255; the clamp is taken on the exponent, and its
-        # floor (far below log(1/255)) keeps exp away from subnormal numbers, which are very slow on CPUs
-        alpha = F.threshold(exponent.clamp_(EXPONENT_FLOOR, LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0)
-        one_minus = 1.0 - alpha
-        # transmittance after each Gaussian, by a scan in the log domain (cumprod would run into subnormals)
-        t_incl = torch.cumsum(torch.log(one_minus), dim=1).clamp_(min=EXPONENT_FLOOR).exp_()
-        # transmittance before each Gaussian, 0 from the early stop on (T is non-increasing along K)
-        t_used = F.threshold(t_incl, TRANSMITTANCE_MIN, 0.0).div_(one_minus)
-        weight = t_used.mul_(alpha)  # [T, K, P]
-        out = torch.bmm(weight.transpose(1, 2), features)  # [T, P, F]
-        ctx.save_for_backward(basis, features, alpha, weight)
-        return out
+    def forward(ctx, coef, basis, features, shapes):
+        outs, saved, start = [], [], 0
+        for T, K in shapes:
+            end = start + T * K
+            out, alpha, weight = _composite_forward(coef[start:end].reshape(T, K, 6), basis, features[start:end].reshape(T, K, -1))
+            outs.append(out)
+            saved.append((alpha, weight))
+            start = end
+        ctx.save_for_backward(basis, features)
+        ctx.blocks = saved
+        ctx.shapes = shapes
+        return torch.cat(outs) if outs else features.new_zeros(0, basis.shape[0], features.shape[1])
 
     @staticmethod
     def backward(ctx, grad_out):
-        basis, features, alpha, weight = ctx.saved_tensors
-        T, K, P = alpha.shape
-        grad_features = torch.bmm(weight, grad_out)  # [T, K, F]
-        contrib = torch.bmm(features, grad_out.transpose(1, 2)).mul_(weight)  # [T, K, P]: w (f . g)
-        scan = torch.cumsum(contrib, dim=1)
-        total = scan[:, -1:, :].clone()
-        suffix = scan.neg_().add_(total)  # sum over the Gaussians behind, same pixel (in place)
-        # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
-        # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
-        d_exponent = contrib.sub_(suffix.mul_(alpha / (1.0 - alpha))).masked_fill_(alpha >= ALPHA_MAX, 0.0)
-        grad_coef = torch.mm(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
-        return grad_coef, None, grad_features
+        basis, features = ctx.saved_tensors
+        grad_coef = torch.empty(features.shape[0], 6, dtype=features.dtype, device=features.device)
+        grad_features = torch.empty_like(features)
+        start, tile_start = 0, 0
+        for (T, K), (alpha, weight) in zip(ctx.shapes, ctx.blocks):
+            end = start + T * K
+            g_coef, g_feat = _composite_backward(
+                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1), alpha, weight
+            )
+            grad_coef[start:end] = g_coef.reshape(T * K, 6)
+            grad_features[start:end] = g_feat.reshape(T * K, -1)
+            start, tile_start = end, tile_start + T
+        ctx.blocks = None
+        return grad_coef, None, grad_features, None

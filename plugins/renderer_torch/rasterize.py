@@ -155,21 +155,28 @@ def rasterize(
         pair_or_pad = torch.cat([isect.pair, torch.tensor([len(proj)], device=device)])  # index R: the padding row
         local = tile_order % (tiles_x * tiles_y)
         centres = torch.stack([(local % tiles_x).to(dtype), (local // tiles_x).to(dtype)], -1) * tile_size + 0.5 * tile_size
-    outs = []
-    for start, end in _blocks(counts_sorted[:nonempty], P, chunk_elements):
-        tiles = tile_order[start:end]  # [T]
-        k = int(counts_sorted[start])
-        with torch.no_grad():
+    blocks = _blocks(counts_sorted[:nonempty], P, chunk_elements)
+    with torch.no_grad():
+        slot_rows, shapes = [], []
+        for start, end in blocks:
+            tiles = tile_order[start:end]  # [T]
+            k = int(counts_sorted[start])
             slot = torch.arange(k, device=device)
             rows = first[tiles][:, None] + slot[None, :]  # [T, K]
-            rows = torch.where(slot[None, :] < counts[tiles][:, None], rows, len(isect.pair))
-            pair = pair_or_pad.index_select(0, rows.reshape(-1))
-        g = table.index_select(0, pair).reshape(end - start, k, -1)  # [T, K, 11]
-        coef = exponent_coefficients(g[..., 0:2] - centres[start:end, None, :], g[..., 2:5], g[..., 5])
-        outs.append(CompositeBlocks.apply(coef, basis, g[..., 6:]))  # [T, P, 5]
+            slot_rows.append(torch.where(slot[None, :] < counts[tiles][:, None], rows, len(isect.pair)).reshape(-1))
+            shapes.append((end - start, k))
+        if slot_rows:
+            pair = pair_or_pad.index_select(0, torch.cat(slot_rows))  # [S]: Gaussian of every slot
+            block_t = torch.tensor([t for t, _ in shapes], device=device)
+            block_k = torch.tensor([k for _, k in shapes], device=device)
+            slots_per_tile = torch.repeat_interleave(block_k, block_t)  # [nonempty]: K of the tile's block
+            slot_tile = torch.repeat_interleave(torch.arange(nonempty, device=device), slots_per_tile)  # [S]
     acc = torch.zeros(num_tiles, P, 5, dtype=dtype, device=device)
-    if outs:
-        acc = acc.index_copy(0, tile_order[:nonempty], torch.cat(outs))
+    if shapes:
+        g = table.index_select(0, pair)  # [S, 11], one gather for all blocks
+        coef = exponent_coefficients(g[:, 0:2] - centres[slot_tile], g[:, 2:5], g[:, 5])  # [S, 6]
+        out = CompositeBlocks.apply(coef, basis, g[:, 6:], shapes)  # [nonempty, P, 5]
+        acc = acc.index_copy(0, tile_order[:nonempty], out)
     img = acc.reshape(num_poses, tiles_y, tiles_x, tile_size, tile_size, 5)
     img = img.permute(0, 1, 3, 2, 4, 5).reshape(num_poses, tiles_y * tile_size, tiles_x * tile_size, 5)
     img = img[:, :height, :width]

@@ -33,8 +33,10 @@ class TorchRenderer(Renderer):
 
     def __init__(self, cfg: Any = None) -> None:
         self.cfg = _as_config(cfg)
-        if self.cfg.tile_size <= 0 or self.cfg.chunk_elements <= 0 or self.cfg.cull_chunk <= 0:
-            raise ValueError(f"TorchRendererConfig: tile_size, chunk_elements and cull_chunk must be positive, got {self.cfg}")
+        if self.cfg.tile_size < 0 or self.cfg.chunk_elements <= 0 or self.cfg.cull_chunk <= 0:
+            raise ValueError(
+                f"TorchRendererConfig: tile_size must be >= 0 (0 = automatic), chunk_elements and cull_chunk positive, got {self.cfg}"
+            )
         if self.cfg.near <= 0 or self.cfg.far <= self.cfg.near:
             raise ValueError(f"TorchRendererConfig: need 0 < near < far, got near={self.cfg.near} far={self.cfg.far}")
 
@@ -54,6 +56,14 @@ class TorchRenderer(Renderer):
             cfg.near, cfg.far, cfg.eps2d, cfg.antialiased,
         )
 
+    def tile_size_for(self, proj: ProjectedGaussians) -> int:
+        """The configured tile size, or for 0: 4 px tiles for Gaussians under 4 px across (median), else 8."""
+        if self.cfg.tile_size > 0:
+            return self.cfg.tile_size
+        if len(proj) == 0:
+            return 8
+        return 4 if float(proj.extents.amax(-1).median()) < 2.0 else 8
+
     def render(
         self,
         scene: GaussianScene,
@@ -70,7 +80,7 @@ class TorchRenderer(Renderer):
         background = torch.as_tensor(background).to(device=scene.device, dtype=scene.dtype).reshape(3)
         proj = self.project(scene, camera, poses)
         rgb, depth, alpha = rasterize(
-            proj, poses.shape[0], camera.width, camera.height, background, self.cfg.tile_size, self.cfg.chunk_elements
+            proj, poses.shape[0], camera.width, camera.height, background, self.tile_size_for(proj), self.cfg.chunk_elements
         )
         H, W = camera.height, camera.width
         return RenderOutput(

@@ -35,4 +35,4 @@ def test_defaults_and_bad_values():
     with pytest.raises(ValueError, match="near"):
         TorchRenderer({"near": 0.0})
     with pytest.raises(ValueError, match="tile_size"):
-        TorchRenderer({"tile_size": 0})
+        TorchRenderer({"tile_size": -1})
