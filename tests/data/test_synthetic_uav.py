@@ -27,6 +27,15 @@ from lsgsfw.testing import MockRenderer
 MINI = dict(num_gaussians=3000, num_frames=6, image_width=48, image_height=36)
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Renders in these tests run single-threaded, as the generator's do (fast on a busy machine)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
 def _scene_arrays(scene) -> list[np.ndarray]:
     return [scene.means.numpy(), scene.quats.numpy(), scene.scales.numpy(), scene.opacities.numpy(), scene.sh.numpy()]
 

@@ -15,6 +15,7 @@ sensor noise and JPEG compression. Scene units are metres.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -61,6 +62,19 @@ def _default_renderer() -> Renderer:
     from lsgsfw_plugins.renderer_torch import TorchRenderer
 
     return TorchRenderer()
+
+
+@contextlib.contextmanager
+def _single_threaded():
+    """Render with one torch thread: the images do not depend on the machine's thread count (the
+    reduction order does), and an oversubscribed machine (parallel test runs) is not slowed down
+    by spinning thread pools, which measured 10-25x slower than one thread under load."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 @torch.no_grad()
@@ -153,9 +167,10 @@ def generate_synthetic_uav(
 
     query_ids = [i for i in range(len(poses)) if is_query_frame(i, params)]
     # Share of each query's (half-resolution) image that shows clearly degraded surfaces.
-    badness = _render_rgb(renderer, badness_scene, coverage_camera, poses[query_ids])[..., 0]  # [Q, h, w]
+    with _single_threaded():
+        badness = _render_rgb(renderer, badness_scene, coverage_camera, poses[query_ids])[..., 0]  # [Q, h, w]
+        images = _render_rgb(renderer, city.scene, camera, poses)  # [F, H, W, 3]
     coverage = (badness > BADNESS_VISIBLE).reshape(len(query_ids), -1).mean(1)
-    images = _render_rgb(renderer, city.scene, camera, poses)  # [F, H, W, 3]
     queries: dict[str, dict[str, Any]] = {}
     for i, (name, image) in enumerate(zip(names, images)):
         if not is_query_frame(i, params):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 # Bump whenever the generated data would change for the same parameters.
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 
 
 @dataclass(frozen=True)
