@@ -1,10 +1,11 @@
 """Tile binning and blocked front-to-back compositing of projected Gaussians (vectorized).
 
 Binning: every visible (pose, Gaussian) pair is duplicated once per tile its alpha >= 1/255 box
-touches, and the duplicates are sorted once by the key ``(pose, tile) * M + depth rank``.
+touches, rows whose ellipse misses the tile's pixel centres are dropped, and the rest are sorted
+once by the key ``(pose, tile) * M + depth rank``.
 Compositing: the non-empty tiles are ordered by their number of Gaussians and cut into blocks of
 tiles with similar counts (little padding) and bounded size (bounded memory); each block is a dense
-``[tiles, K, pixels]`` problem solved by :class:`CompositeBlocks`.
+``[tiles, K, pixels]`` problem; :class:`CompositeBlocks` solves all blocks in one autograd node.
 """
 
 from __future__ import annotations
@@ -136,8 +137,8 @@ def rasterize(
     P = tile_size * tile_size
     dtype, device = proj.means2d.dtype, proj.means2d.device
     basis = tile_basis(tile_size, dtype, device)  # [P, 6]
-    # everything a block needs per Gaussian in one table, plus a last row for padding slots
-    # (opacity exp(-1e4) = 0): one gather per block
+    # everything a slot needs per Gaussian in one table, plus a last row for padding slots
+    # (opacity exp(-1e4) = 0): one gather for all blocks
     table = torch.cat(
         [proj.means2d, proj.conics, torch.log(proj.opacities)[:, None], proj.colors, proj.depths[:, None],
          torch.ones_like(proj.depths[:, None])], -1,
