@@ -29,6 +29,10 @@ class PipelineConfig:
 
     phases: int = 3  # 1: retrieval only, 2: + relpose and search, 3: + refinement
     device: str = "cpu"
+    # torch intra-op threads per process. 1 by default: the hot path is many small ops, where
+    # extra threads cost more than they give, and an oversubscribed machine makes spinning threads
+    # 10-50x slower. Parallelise over queries/jobs instead (joblib launcher, sharding). 0: torch default.
+    num_threads: int = 1
     relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood

@@ -155,6 +155,8 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(cfg.output_dir)
     claim_run_dir(run_dir, cfg)
     torch.manual_seed(cfg.seed)
+    if cfg.pipeline.num_threads > 0:
+        torch.set_num_threads(cfg.pipeline.num_threads)
     results_path = run_dir / "results.jsonl"
 
     t0 = time.perf_counter()
