@@ -33,3 +33,26 @@ def test_joblib_sweep_gives_one_row_per_job(tmp_path):
     assert len(table_rows) == 3, report.stdout
     for label in ("phase1_only", "phase12", "no_mask"):
         assert sum(label in row for row in table_rows) == 1, (label, report.stdout)
+
+
+def test_submitit_local_launcher_and_shards_merge(tmp_path):
+    cache = Path(os.environ.get("LSGSFW_CACHE") or tmp_path / "cache")
+    env = {**os.environ, "LSGSFW_CACHE": str(cache), "OMP_NUM_THREADS": "1"}
+    sweep_dir = tmp_path / "shards"
+    command = [
+        sys.executable, "-m", "lsgsfw.cli", "localize", "-m", "progress=false", "dataset.preset=tiny",
+        "pipeline.phases=1", "query.num_shards=2", "query.shard=0,1", "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=20", f"hydra.sweep.dir={sweep_dir}",
+    ]
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=1200)
+    assert result.returncode == 0, result.stderr[-4000:]
+    shard_dirs = sorted(p.parent for p in sweep_dir.glob("*/results.jsonl"))
+    assert len(shard_dirs) == 2
+    report = subprocess.run([sys.executable, "-m", "lsgsfw.cli", "report", str(sweep_dir)], env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert report.returncode == 0, report.stderr[-4000:]
+    rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in report.stdout.splitlines()
+            if line.startswith("|") and not set(line) <= set("|-: ")]
+    data_rows = rows[1:]  # after the header
+    assert len(data_rows) == 1, report.stdout  # the two shards are merged into one row
+    assert data_rows[0][-2:] == ["5", "0"], report.stdout  # all 5 tiny queries, none failed
