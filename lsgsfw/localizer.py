@@ -89,6 +89,7 @@ class Localizer:
     def _search(self, query: torch.Tensor, camera: Camera, hits: list[RetrievalHit], outcome: QueryOutcome) -> SearchResult:
         assert self.stages.relpose is not None and self.stages.searcher is not None
         best: SearchResult | None = None
+        best_rank: tuple[bool, float] = (True, float("inf"))
         per_candidate = []
         outcome.timings.setdefault("relpose", 0.0)
         outcome.timings.setdefault("search", 0.0)
@@ -102,8 +103,12 @@ class Localizer:
                 continue
             info["loss"] = float(result.loss)
             per_candidate.append(info)
-            if best is None or result.loss < best.loss:
-                best = result
+            # A candidate whose relative pose was trusted outranks any fallback candidate: with the
+            # reference rotation kept at a wrong place, a close-up of a plain surface can reach a
+            # lower photometric loss than a correct but slightly misaligned view.
+            rank = (not info.get("relpose_trusted", False), result.loss)
+            if best is None or rank < best_rank:
+                best, best_rank = result, rank
         outcome.diagnostics["candidates"] = per_candidate
         if best is None:
             raise StageError("search", "no retrieval candidate gave a searchable anchor: " + "; ".join(c.get("error", "") for c in per_candidate))
@@ -118,7 +123,8 @@ class Localizer:
         outcome.timings["relpose"] += time.perf_counter() - t0
         info["relpose_confidence"] = float(estimate.confidence)
         R_ref = ref_cam_from_world[:3, :3]
-        if estimate.confidence >= self.relpose_min_confidence:
+        info["relpose_trusted"] = estimate.confidence >= self.relpose_min_confidence
+        if info["relpose_trusted"]:
             query_rotation = estimate.query_from_ref[:3, :3].double() @ R_ref
             query_pixel, ref_pixel = estimate.query_pixel.double(), estimate.ref_pixel.double()
         else:  # not trusted: keep the reference rotation and anchor at the image centre
