@@ -56,11 +56,14 @@ def main() -> None:
     parser.add_argument("--configs", default=",".join(CONFIGS))
     parser.add_argument("--set", action="append", default=[], help="extra refiner setting key=value for every config")
     parser.add_argument("--cache-dir", default=str(Path.home() / ".cache/lsgsfw/synthetic_uav"))
+    parser.add_argument("--only-challenging", action="store_true", help="synthetic: only the queries flagged challenging")
     parser.add_argument("--json", default="")
     args = parser.parse_args()
     print_machine()
-    world = make_world(args.source, args.count, args.preset, args.cache_dir)
-    print("world:", world.description)
+    world = make_world(args.source, 10**6 if args.only_challenging else args.count, args.preset, args.cache_dir)
+    if args.only_challenging:
+        world.queries = [q for q in world.queries if q.challenging][: args.count]
+    print("world:", world.description, f"({len(world.queries)} queries)")
     extra = {}
     for item in args.set:
         key, value = item.split("=", 1)

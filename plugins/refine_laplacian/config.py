@@ -25,6 +25,9 @@ class LaplacianRefinerConfig:
     tau: float = 0.3
     min_mask_fraction: float = 0.05  # a mask keeping fewer pixels than this falls back to the full image
     min_alpha: float = 0.5  # pixels whose initial render has lower alpha are ignored (0: keep all)
+    # Standardise query and render per channel (mean, std over the masked pixels) before the L1,
+    # so an exposure / white-balance change between the query and the map does not bias the pose.
+    normalize_photometry: bool = True
     # authors_variance: 10x10 blocks, var(3x3 Laplacian) * 255^2 >= threshold; dropped when >= drop_ratio pass
     authors_grid: int = 10
     authors_threshold: float = 0.02

@@ -30,6 +30,14 @@ from .scaling import scale_image_and_camera
 MASKS = ("laplacian", "none", "authors_variance")
 
 
+def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """``image`` ``[h, w, 3]`` with zero weighted mean and unit weighted std per channel (``weights`` ``[h, w]`` sum to 1)."""
+    w = weights[..., None]
+    mean = (image * w).sum((0, 1))
+    std = (((image - mean) ** 2) * w).sum((0, 1)).add(1e-6).sqrt()
+    return (image - mean) / std
+
+
 def to_schema(cfg: Any) -> LaplacianRefinerConfig:
     """A checked ``LaplacianRefinerConfig`` from a DictConfig, a dataclass or None (defaults)."""
     if cfg is None:
@@ -162,6 +170,8 @@ class LaplacianRefiner(Refiner):
                     depth_scale = self._depth_scale(first.depth, first.alpha)
                 weights, info = self._pixel_weights(first.rgb, first.alpha)
             info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
+            if cfg.normalize_photometry:
+                query_level = standardize(query_level, weights)
             level_info.append(info)
             track = Track()
             tracks.append(track)
@@ -172,7 +182,8 @@ class LaplacianRefiner(Refiner):
                 optimizer.zero_grad(set_to_none=True)
                 pose = current_pose()
                 out = renderer.render(scene, level.camera, pose.to(render_dtype))
-                loss = ((out.rgb - query_level).abs().mean(-1) * weights).sum()
+                rendered = standardize(out.rgb, weights) if cfg.normalize_photometry else out.rgb
+                loss = ((rendered - query_level).abs().mean(-1) * weights).sum()
                 value = float(loss.detach())
                 if not math.isfinite(value):
                     stop_reason, stop_details = "non_finite_loss", f"loss {value} at iteration {iteration}"

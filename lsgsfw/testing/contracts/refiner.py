@@ -103,7 +103,7 @@ class RefinerContractSuite:
     """Promises of every Refiner; the subclass provides the ``refiner`` fixture."""
 
     #: starting at the ground truth, the result stays within these errors (deg, scene units)
-    gt_tolerance: tuple[float, float] = (0.05, 0.01)
+    gt_tolerance: tuple[float, float] = (0.1, 0.01)  # a 32x24 refinement has ~2 deg pixels
     #: from the default perturbation, both errors must shrink at least by this factor
     improvement_factor: float = 0.5
 

@@ -121,3 +121,16 @@ def test_low_alpha_pixels_are_ignored():
     result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, mask="none")).refine(case.query, case.camera, case.init_cam_from_world, None, renderer)
     level = result.diagnostics["levels"][0]
     assert level["valid_fraction"] < 1.0 and math.isclose(level["mask_fraction"], level["valid_fraction"], rel_tol=1e-6)
+
+
+def test_photometric_normalisation_undoes_an_exposure_change():
+    """A darker, lower-contrast query (another day) converges with normalisation, as the unchanged one does."""
+    case = plane_refine_case()
+    darker = (0.7 * case.query + 0.05).clamp(0, 1)
+    cfg = LaplacianRefinerConfig(iterations=60)
+    result = LaplacianRefiner(cfg).refine(darker, case.camera, case.init_cam_from_world, None, MockRenderer())
+    rot0 = float(rotation_error_deg(case.init_cam_from_world, case.gt_cam_from_world))
+    assert float(rotation_error_deg(result.cam_from_world, case.gt_cam_from_world)) < 0.3 * rot0
+    raw = LaplacianRefiner(LaplacianRefinerConfig(iterations=60, normalize_photometry=False)).refine(
+        darker, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert rotation_error_deg(result.cam_from_world, case.gt_cam_from_world) < rotation_error_deg(raw.cam_from_world, case.gt_cam_from_world)
