@@ -97,8 +97,8 @@ class Localizer:
             info: dict[str, Any] = {"name": hit.view.name, "source": hit.source}
             try:
                 result = self._search_candidate(query, camera, hit, outcome, info)
-            except StageError as error:  # one bad candidate does not sink the query
-                info["error"] = str(error)
+            except (StageError, ValueError, RuntimeError) as error:  # one bad candidate does not sink the query
+                info["error"] = f"{type(error).__name__}: {error}"
                 per_candidate.append(info)
                 continue
             info["loss"] = float(result.loss)

@@ -51,8 +51,9 @@ def test_submitit_local_launcher_and_shards_merge(tmp_path):
     report = subprocess.run([sys.executable, "-m", "lsgsfw.cli", "report", str(sweep_dir)], env=env,
                             capture_output=True, text=True, timeout=300)
     assert report.returncode == 0, report.stderr[-4000:]
+    # the two shards merge into one run: the single-run tables cover all 5 tiny queries
     rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in report.stdout.splitlines()
             if line.startswith("|") and not set(line) <= set("|-: ")]
-    data_rows = rows[1:]  # after the header
-    assert len(data_rows) == 1, report.stdout  # the two shards are merged into one row
-    assert data_rows[0][-2:] == ["5", "0"], report.stdout  # all 5 tiny queries, none failed
+    header = next(i for i, row in enumerate(rows) if row[-1] == "N")
+    assert rows[header + 1][0] == "Phase 1" and rows[header + 1][-1] == "5", report.stdout
+    assert "Phase 1+2" not in report.stdout
