@@ -36,19 +36,20 @@ def setting():
         pose = _pose(x, y)
         image = renderer.render(None, camera, pose).rgb.float()
         database.append(View(f"db_{index:02d}", camera, pose, image=image))
-    return renderer, camera, database
+    retriever = _component("retriever", "anyloc", db_augmentation=False, num_clusters=8, image_size=0)
+    retriever.build(database)
+    return renderer, camera, database, retriever
 
 
 def test_three_phases_improve_on_the_mock_plane(setting):
-    renderer, camera, database = setting
+    renderer, camera, database, retriever = setting
     stages = Stages(
         renderer=renderer,
-        retriever=_component("retriever", "anyloc", db_augmentation=False, num_clusters=8, image_size=0),
+        retriever=retriever,
         relpose=_component("relpose", "opencv"),
         searcher=_component("searcher", "photometric"),
-        refiner=_component("refiner", "laplacian", iterations=80),
+        refiner=_component("refiner", "laplacian", iterations=60),
     )
-    stages.retriever.build(database)
     scene = ground_grid_scene()  # ignored by the mock renderer; the localizer only passes it on
     localizer = Localizer(stages, scene)
     gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
@@ -62,16 +63,14 @@ def test_three_phases_improve_on_the_mock_plane(setting):
 
 
 def test_a_failing_stage_keeps_the_earlier_phases(setting):
-    renderer, camera, database = setting
+    renderer, camera, database, retriever = setting
 
     class BrokenSearcher(type(_component("searcher", "photometric"))):
         def search(self, problem, scene, renderer):
             raise StageError("search", "planted failure")
 
     searcher = BrokenSearcher(OmegaConf.structured(get_registry().get("searcher", "photometric").schema))
-    stages = Stages(renderer, _component("retriever", "anyloc", db_augmentation=False, num_clusters=8, image_size=0),
-                    _component("relpose", "opencv"), searcher, None)
-    stages.retriever.build(database)
+    stages = Stages(renderer, retriever, _component("relpose", "opencv"), searcher, None)
     outcome = QueryOutcome()
     with pytest.raises(StageError, match="planted failure"):
         Localizer(stages, ground_grid_scene()).localize(database[4].image, camera, outcome)

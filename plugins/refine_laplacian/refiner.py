@@ -17,15 +17,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 
 from lsgsfw.geometry import apply_increment
+from lsgsfw.imaging import scale_image_and_camera
+from lsgsfw.plugin.schema import to_schema
 from lsgsfw.interfaces import Refiner, Renderer
 from lsgsfw.types import Camera, GaussianScene, RefineResult
 
 from .config import LaplacianRefinerConfig
 from .masks import authors_variance_mask, laplacian_patch_mask
-from .scaling import scale_image_and_camera
 
 MASKS = ("laplacian", "none", "authors_variance")
 
@@ -36,15 +36,6 @@ def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     mean = (image * w).sum((0, 1))
     std = (((image - mean) ** 2) * w).sum((0, 1)).add(1e-6).sqrt()
     return (image - mean) / std
-
-
-def to_schema(cfg: Any) -> LaplacianRefinerConfig:
-    """A checked ``LaplacianRefinerConfig`` from a DictConfig, a dataclass or None (defaults)."""
-    if cfg is None:
-        return LaplacianRefinerConfig()
-    if isinstance(cfg, LaplacianRefinerConfig):
-        return cfg
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(LaplacianRefinerConfig), cfg))
 
 
 @dataclass
@@ -69,7 +60,7 @@ class LaplacianRefiner(Refiner):
     """Adam on a se(3) increment with the Laplacian reliability mask; see the module doc."""
 
     def __init__(self, cfg: Any = None) -> None:
-        self.cfg = to_schema(cfg)
+        self.cfg = to_schema(LaplacianRefinerConfig, cfg)
         if self.cfg.mask not in MASKS:
             raise ValueError(f"refiner.mask must be one of {', '.join(MASKS)}, got {self.cfg.mask!r}")
         if self.cfg.translation_scale not in ("median_depth", "none"):

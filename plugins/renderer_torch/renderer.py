@@ -5,23 +5,14 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 
+from lsgsfw.plugin.schema import to_schema
 from lsgsfw.interfaces import Renderer
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
 from .config import TorchRendererConfig
 from .projection import Intrinsics, ProjectedGaussians, cull, project
 from .rasterize import rasterize
-
-
-def _as_config(cfg: Any) -> TorchRendererConfig:
-    if cfg is None:
-        return TorchRendererConfig()
-    if isinstance(cfg, TorchRendererConfig):
-        return cfg
-    merged = OmegaConf.merge(OmegaConf.structured(TorchRendererConfig), cfg)
-    return OmegaConf.to_object(merged)
 
 
 class TorchRenderer(Renderer):
@@ -32,7 +23,7 @@ class TorchRenderer(Renderer):
     """
 
     def __init__(self, cfg: Any = None) -> None:
-        self.cfg = _as_config(cfg)
+        self.cfg = to_schema(TorchRendererConfig, cfg)
         if self.cfg.tile_size < 0 or self.cfg.chunk_elements <= 0 or self.cfg.cull_chunk <= 0:
             raise ValueError(
                 f"TorchRendererConfig: tile_size must be >= 0 (0 = automatic), chunk_elements and cull_chunk positive, got {self.cfg}"

@@ -18,7 +18,7 @@ from lsgsfw.types import GaussianScene, SearchProblem, SearchResult
 from .config import PhotometricSearchConfig
 from .point_cloud import backproject_render, reprojection_mse
 from .rendering import render_losses
-from .scaling import scale_image_and_camera
+from lsgsfw.imaging import scale_image_and_camera
 from .selection import window_vote
 
 

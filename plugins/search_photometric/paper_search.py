@@ -10,7 +10,7 @@ from lsgsfw.types import Camera, GaussianScene, SearchProblem, SearchResult
 
 from .config import PhotometricSearchConfig
 from .rendering import render_losses
-from .scaling import scale_image_and_camera
+from lsgsfw.imaging import scale_image_and_camera
 from .selection import discrete_gradient, paper_scores
 
 

@@ -6,8 +6,8 @@ import time
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 
+from lsgsfw.plugin.schema import to_schema
 from lsgsfw.interfaces import Renderer, Searcher
 from lsgsfw.types import GaussianScene, SearchProblem, SearchResult
 
@@ -18,20 +18,11 @@ from .paper_search import paper_search
 VARIANTS = {"paper": paper_search, "authors": authors_search}
 
 
-def to_schema(cfg: Any) -> PhotometricSearchConfig:
-    """A checked ``PhotometricSearchConfig`` from a DictConfig, a dataclass or None (defaults)."""
-    if cfg is None:
-        return PhotometricSearchConfig()
-    if isinstance(cfg, PhotometricSearchConfig):
-        return cfg
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(PhotometricSearchConfig), cfg))
-
-
 class PhotometricSearcher(Searcher):
     """Finds the camera centre on the anchor ray by photometric comparison with the query."""
 
     def __init__(self, cfg: Any = None) -> None:
-        self.cfg = to_schema(cfg)
+        self.cfg = to_schema(PhotometricSearchConfig, cfg)
         if self.cfg.variant not in VARIANTS:
             raise ValueError(f"searcher.variant must be one of {sorted(VARIANTS)}, got {self.cfg.variant!r}")
         if self.cfg.num_steps < 1 or self.cfg.authors_num_candidates < 2:

@@ -1,7 +1,6 @@
 """Unit tests of relpose_opencv: model selection on synthetic correspondences, registration."""
 
 import numpy as np
-import pytest
 import torch
 from omegaconf import OmegaConf
 

@@ -13,7 +13,7 @@ from lsgsfw.testing.contracts.searcher import plane_search_problem
 from lsgsfw.types import RenderOutput
 from lsgsfw_plugins.search_photometric.config import PhotometricSearchConfig
 from lsgsfw_plugins.search_photometric.point_cloud import backproject_render, reprojection_mse
-from lsgsfw_plugins.search_photometric.scaling import scale_image_and_camera
+from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw_plugins.search_photometric.searcher import PhotometricSearcher
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from lsgsfw.types import Camera
+from .types import Camera
 
 
 def scale_image_and_camera(image: torch.Tensor, camera: Camera, scale: float) -> tuple[torch.Tensor, Camera]:
