@@ -87,34 +87,46 @@ class Localizer:
 
     # Phase 2 -------------------------------------------------------------------------------
     def _search(self, query: torch.Tensor, camera: Camera, hits: list[RetrievalHit], outcome: QueryOutcome) -> SearchResult:
+        """Relative pose for every candidate, then the photometric search, best loss wins.
+
+        Candidates whose relative pose is trusted are searched first, and the fallback ones only
+        when none of those gives a result: with the reference rotation kept at a wrong place, a
+        close-up of a plain surface can reach a lower photometric loss than a correct but slightly
+        misaligned view, so a fallback candidate must not outrank a trusted one (and need not be
+        rendered Ns+1 times when it cannot win).
+        """
         assert self.stages.relpose is not None and self.stages.searcher is not None
-        best: SearchResult | None = None
-        best_rank: tuple[bool, float] = (True, float("inf"))
-        per_candidate = []
         outcome.timings.setdefault("relpose", 0.0)
         outcome.timings.setdefault("search", 0.0)
-        for hit in hits:
-            info: dict[str, Any] = {"name": hit.view.name, "source": hit.source}
-            try:
-                result = self._search_candidate(query, camera, hit, outcome, info)
-            except (StageError, ValueError, RuntimeError) as error:  # one bad candidate does not sink the query
-                info["error"] = f"{type(error).__name__}: {error}"
-                per_candidate.append(info)
-                continue
-            info["loss"] = float(result.loss)
-            per_candidate.append(info)
-            # A candidate whose relative pose was trusted outranks any fallback candidate: with the
-            # reference rotation kept at a wrong place, a close-up of a plain surface can reach a
-            # lower photometric loss than a correct but slightly misaligned view.
-            rank = (not info.get("relpose_trusted", False), result.loss)
-            if best is None or rank < best_rank:
-                best, best_rank = result, rank
-        outcome.diagnostics["candidates"] = per_candidate
+        infos = [{"name": hit.view.name, "source": hit.source} for hit in hits]
+        problems = [self._search_problem(query, camera, hit, outcome, info) for hit, info in zip(hits, infos)]
+        best: SearchResult | None = None
+        for trusted in (True, False):
+            for problem, info in zip(problems, infos):
+                if problem is None or info["relpose_trusted"] != trusted:
+                    continue
+                t0 = time.perf_counter()
+                try:
+                    result = self.stages.searcher.search(problem, self.scene, self.stages.renderer)
+                    if not torch.isfinite(result.cam_from_world).all():
+                        raise StageError("search", "the searcher returned a non-finite pose")
+                except (StageError, ValueError, RuntimeError) as error:  # one bad candidate does not sink the query
+                    info["error"] = f"{type(error).__name__}: {error}"
+                    continue
+                finally:
+                    outcome.timings["search"] += time.perf_counter() - t0
+                info["loss"] = float(result.loss)
+                if best is None or result.loss < best.loss:
+                    best = result
+            if best is not None:
+                break
+        outcome.diagnostics["candidates"] = infos
         if best is None:
-            raise StageError("search", "no retrieval candidate gave a searchable anchor: " + "; ".join(c.get("error", "") for c in per_candidate))
+            raise StageError("search", "no retrieval candidate gave a result: " + "; ".join(i.get("error", "") for i in infos))
         return best
 
-    def _search_candidate(self, query, camera, hit, outcome, info) -> SearchResult:
+    def _search_problem(self, query, camera, hit, outcome, info) -> SearchProblem | None:
+        """Render at the candidate, estimate the relative pose and back-project the anchor."""
         ref_cam_from_world = hit.view.cam_from_world.double()
         t0 = time.perf_counter()
         with torch.no_grad():
@@ -134,20 +146,15 @@ class Localizer:
         anchor = backproject_pixel(ref_pixel, ref_render.depth, ref_render.alpha, camera, ref_cam_from_world,
                                    radius=self.anchor_radius, min_alpha=self.anchor_min_alpha)
         if anchor is None:
-            raise StageError("search", f"no rendered depth (alpha >= {self.anchor_min_alpha}) around the anchor pixel {ref_pixel.tolist()}")
+            info["error"] = f"no rendered depth (alpha >= {self.anchor_min_alpha}) around the anchor pixel {ref_pixel.tolist()}"
+            return None
         anchor_world, anchor_depth = anchor
         info["anchor_depth"] = anchor_depth
-        problem = SearchProblem(
+        return SearchProblem(
             query=query, camera=camera, query_rotation=query_rotation, query_pixel=query_pixel,
             anchor_world=anchor_world, anchor_depth=anchor_depth, ref_cam_from_world=ref_cam_from_world,
             ref_render=ref_render, ref_camera=camera,
         )
-        t0 = time.perf_counter()
-        result = self.stages.searcher.search(problem, self.scene, self.stages.renderer)
-        outcome.timings["search"] += time.perf_counter() - t0
-        if not torch.isfinite(result.cam_from_world).all():
-            raise StageError("search", "the searcher returned a non-finite pose")
-        return result
 
     # Phase 3 -------------------------------------------------------------------------------
     def _refine(self, query, camera, init_cam_from_world, outcome) -> RefineResult:
