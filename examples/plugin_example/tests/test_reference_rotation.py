@@ -10,6 +10,10 @@ from lsgsfw_example_plugin.relpose import ReferenceRotationRelPose
 
 
 class TestReferenceRotationContract(RelPoseContractSuite):
+    # A baseline that never estimates a rotation: the suite's accuracy checks (known rotations
+    # recovered) do not apply; its own identity/centre behaviour is tested below.
+    checks_accuracy = False
+
     @pytest.fixture
     def relpose(self):
         return ReferenceRotationRelPose(downscale=2)
