@@ -14,7 +14,13 @@ class LaplacianRefinerConfig:
     lr: float = 0.018  # Adam learning rate of both rotation (radians) and translation (units of depth_scale)
     cosine_annealing: bool = True  # lr follows a cosine from lr to lr_min over all iterations
     lr_min: float = 0.0
-    refine_scale: float = 0.5  # query and camera are downscaled together before refinement
+    # Query and camera are downscaled together before refinement. Full resolution with a 2-level
+    # pyramid is the default: on the synthetic `small` benchmark (6 queries, 200 iterations) it gave
+    # 100 % at (0.1 deg, 0.2 m) and 0.037 deg / 0.027 m median, against 33 % and 0.17 deg / 0.10 m at
+    # scale 0.5 (1 level), and is cheaper than one full-resolution level (half the iterations at 1/4
+    # of the pixels). Measured with `lsgsfw localize -m query.limit=6 refiner.refine_scale=0.5,1.0
+    # refiner.pyramid_levels=1,2`.
+    refine_scale: float = 1.0
     # Scale-aware translation: the translation increment is parametrised in units of the median
     # rendered depth at the initial pose, so one lr works for metres and arbitrary COLMAP units.
     translation_scale: str = "median_depth"  # median_depth | none
@@ -32,7 +38,7 @@ class LaplacianRefinerConfig:
     authors_grid: int = 10
     authors_threshold: float = 0.02
     authors_drop_ratio: float = 0.5
-    pyramid_levels: int = 1  # coarse-to-fine levels, each halving the resolution; iterations split evenly
+    pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; iterations split evenly
     early_stopping: bool = False
     patience: int = 50  # iterations without an improvement of at least min_delta (relative)
     min_delta: float = 1e-4
