@@ -17,6 +17,7 @@ refiner:
   iterations: 200
   lr: 0.018
   cosine_annealing: true
+  early_stopping: false  # the paper runs all 200 iterations
   mask: laplacian
 pipeline:
   phases: 3
