@@ -21,7 +21,8 @@ import torch
 from ...geometry import apply_increment, center_error, look_at, rotation_error_deg
 from ...types import Camera, RenderOutput
 from ..mock_renderer import MockRenderer
-from ..scenes import ground_grid_scene, tiny_camera
+from ._common import MockPlaneFixtures, is_rigid_pose
+from ..scenes import tiny_camera
 
 
 @dataclass
@@ -89,17 +90,7 @@ class NonFiniteRenderer(MockRenderer):
         return out
 
 
-def _is_rigid(pose: torch.Tensor) -> bool:
-    R = pose[:3, :3].double()
-    return (
-        bool(torch.isfinite(pose).all())
-        and torch.allclose(R @ R.T, torch.eye(3, dtype=torch.float64), atol=1e-5)
-        and abs(float(torch.linalg.det(R)) - 1.0) < 1e-5
-        and torch.allclose(pose[3].double(), torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=torch.float64))
-    )
-
-
-class RefinerContractSuite:
+class RefinerContractSuite(MockPlaneFixtures):
     """Promises of every Refiner; the subclass provides the ``refiner`` fixture."""
 
     #: starting at the ground truth, the result stays within these errors (deg, scene units)
@@ -108,20 +99,12 @@ class RefinerContractSuite:
     improvement_factor: float = 0.5
 
     @pytest.fixture
-    def mock_renderer(self) -> MockRenderer:
-        return MockRenderer()
-
-    @pytest.fixture
-    def scene(self):
-        return ground_grid_scene(size=4)  # ignored by the MockRenderer; a real scene object for the call
-
-    @pytest.fixture
     def plane_case(self, mock_renderer) -> PlaneRefineCase:
         return plane_refine_case(mock_renderer)
 
     def test_result_fields_and_history_shapes(self, refiner, plane_case, scene, mock_renderer):
         result = refiner.refine(plane_case.query, plane_case.camera, plane_case.init_cam_from_world, scene, mock_renderer)
-        assert result.cam_from_world.shape == (4, 4) and _is_rigid(result.cam_from_world)
+        assert result.cam_from_world.shape == (4, 4) and is_rigid_pose(result.cam_from_world)
         T = result.pose_history.shape[0]
         assert T >= 1
         assert result.pose_history.shape == (T, 4, 4)
@@ -154,7 +137,7 @@ class RefinerContractSuite:
     def test_non_finite_values_stop_and_keep_the_best_pose(self, refiner, plane_case, scene, mode):
         renderer = NonFiniteRenderer(good_calls=4, mode=mode)
         result = refiner.refine(plane_case.query, plane_case.camera, plane_case.init_cam_from_world, scene, renderer)
-        assert _is_rigid(result.cam_from_world)
+        assert is_rigid_pose(result.cam_from_world)
         assert result.stop_reason.startswith("non_finite"), result.stop_reason
         assert torch.isfinite(result.pose_history).all() and torch.isfinite(result.loss_history).all()
         assert result.pose_history.shape[0] <= 4

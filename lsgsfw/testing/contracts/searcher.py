@@ -20,7 +20,8 @@ import torch
 from ...geometry import camera_center, look_at, so3_exp
 from ...types import Camera, SearchProblem
 from ..mock_renderer import MockRenderer
-from ..scenes import ground_grid_scene, tiny_camera
+from ._common import MockPlaneFixtures, is_rigid_pose
+from ..scenes import tiny_camera
 
 
 @dataclass
@@ -75,30 +76,11 @@ def plane_search_problem(
     return PlaneSearchCase(problem, gt, float((center - anchor).norm()))
 
 
-def _is_rigid(pose: torch.Tensor) -> bool:
-    R = pose[:3, :3].double()
-    eye = torch.eye(3, dtype=torch.float64)
-    return (
-        bool(torch.isfinite(pose).all())
-        and torch.allclose(R @ R.T, eye, atol=1e-5)
-        and abs(float(torch.linalg.det(R)) - 1.0) < 1e-5
-        and torch.allclose(pose[3].double(), torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=torch.float64))
-    )
-
-
-class SearcherContractSuite:
+class SearcherContractSuite(MockPlaneFixtures):
     """Promises of every Searcher; the subclass provides the ``searcher`` fixture."""
 
     #: the recovered centre must be within this fraction of the true anchor distance
     center_tolerance: float = 0.1
-
-    @pytest.fixture
-    def mock_renderer(self) -> MockRenderer:
-        return MockRenderer()
-
-    @pytest.fixture
-    def scene(self):
-        return ground_grid_scene(size=4)  # ignored by the MockRenderer; a real scene object for the call
 
     @pytest.fixture
     def plane_case(self, mock_renderer) -> PlaneSearchCase:
@@ -107,7 +89,7 @@ class SearcherContractSuite:
     def test_result_fields(self, searcher, plane_case, scene, mock_renderer):
         result = searcher.search(plane_case.problem, scene, mock_renderer)
         assert result.cam_from_world.shape == (4, 4)
-        assert _is_rigid(result.cam_from_world)
+        assert is_rigid_pose(result.cam_from_world)
         assert isinstance(result.loss, float) and result.loss >= 0.0 and result.loss == result.loss
         assert result.candidate_centers.ndim == 2 and result.candidate_centers.shape[1] == 3
         assert result.candidate_losses.shape == (result.candidate_centers.shape[0],)
@@ -136,7 +118,7 @@ class SearcherContractSuite:
         renderer = MockRenderer(extent=1.5)  # the map ends close to the anchor
         case = plane_search_problem(renderer)
         result = searcher.search(case.problem, scene, renderer)
-        assert _is_rigid(result.cam_from_world)
+        assert is_rigid_pose(result.cam_from_world)
         assert result.loss == result.loss
 
     def test_center_lies_on_the_search_line(self, searcher, plane_case, scene, mock_renderer):
