@@ -60,6 +60,26 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
     return path
 
 
+def _finish_pass_rate_axes(ax, curve: dict, legend_fontsize: float | None = None) -> None:
+    """Labels, range and legend of a pass-rate-vs-iteration plot (threshold taken from ``curve``)."""
+    ax.set_xlabel("refinement iteration")
+    ax.set_ylabel(f"pass rate (%) at ({curve['rotation_deg']:g}°, {curve['center']:g})")
+    ax.set_ylim(0, 100)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=legend_fontsize)
+
+
+def _save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` as PNG to ``path`` (folders created) and close it."""
+    plt = _pyplot()
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plot_pass_rate(curve: dict, path: str | Path, challenging_curve: dict | None = None) -> Path:
     """Pass rate (%) vs refinement iteration at the curve's threshold."""
     plt = _pyplot()
@@ -72,17 +92,8 @@ def plot_pass_rate(curve: dict, path: str | Path, challenging_curve: dict | None
             label=f"challenging ({challenging_curve['num_queries']})",
             linestyle="--",
         )
-    ax.set_xlabel("refinement iteration")
-    ax.set_ylabel(f"pass rate (%) at ({curve['rotation_deg']:g}°, {curve['center']:g})")
-    ax.set_ylim(0, 100)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    _finish_pass_rate_axes(ax, curve)
+    return _save_figure(fig, path)
 
 
 def plot_pass_rate_curves(curves: Sequence[tuple[str, dict]], path: str | Path) -> Path:
@@ -91,32 +102,21 @@ def plot_pass_rate_curves(curves: Sequence[tuple[str, dict]], path: str | Path) 
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
     for label, curve in curves:
         ax.plot(curve["iterations"], [100 * v for v in curve["pass_rate"]], label=label)
-    first = curves[0][1]
-    ax.set_xlabel("refinement iteration")
-    ax.set_ylabel(f"pass rate (%) at ({first['rotation_deg']:g}°, {first['center']:g})")
-    ax.set_ylim(0, 100)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right", fontsize=7)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    _finish_pass_rate_axes(ax, curves[0][1], legend_fontsize=7)
+    return _save_figure(fig, path)
 
 
 def camera_centers_of(qvecs: Sequence, tvecs: Sequence) -> np.ndarray:
     """Camera centres ``[N, 3]`` (``-R^T t``) of COLMAP qvec (wxyz) / tvec lists."""
-    from ..geometry import quat_to_rotmat
     import torch
+
+    from ..geometry import camera_center, make_pose, quat_to_rotmat
 
     if len(qvecs) == 0:
         return np.zeros((0, 3))
     quats = torch.as_tensor(np.asarray(qvecs, dtype=np.float64))  # [N, 4]
-    quats = quats / quats.norm(dim=-1, keepdim=True)
-    R = quat_to_rotmat(quats)  # [N, 3, 3]
-    t = torch.as_tensor(np.asarray(tvecs, dtype=np.float64))  # [N, 3]
-    return (-(R.transpose(-1, -2) @ t[..., None])[..., 0]).numpy()
+    tvecs = torch.as_tensor(np.asarray(tvecs, dtype=np.float64))  # [N, 3]
+    return camera_center(make_pose(quat_to_rotmat(quats), tvecs)).numpy()
 
 
 def plot_top_view(records: list[dict], path: str | Path, database_centers: np.ndarray | None = None) -> Path | None:
@@ -163,12 +163,7 @@ def plot_top_view(records: list[dict], path: str | Path, database_centers: np.nd
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
     axes[0][0].legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 __all__ = ["make_split_image", "save_png", "plot_pass_rate", "plot_pass_rate_curves", "plot_top_view", "camera_centers_of"]
