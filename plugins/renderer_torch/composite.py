@@ -4,8 +4,12 @@ Layout (see :mod:`rasterize`): a block holds ``T`` tiles, each with up to ``K`` 
 order (padded); ``P = tile_size^2`` pixels per tile. In tile-centred pixel coordinates ``(X, Y)``
 the exponent of a Gaussian, ``log(o) - d^T conic d / 2``, is a quadratic in ``(X, Y)``; with the
 basis ``[1, X, Y, X^2, XY, Y^2]`` (the same ``[P, 6]`` matrix for every tile) evaluating every
-Gaussian at every pixel of its tile is one matrix product ``coef [T*K, 6] @ basis^T [6, P]``, and the
-gradient with respect to the coefficients is the product ``dL/dexponent [T*K, P] @ basis``.
+Gaussian at every pixel of its tile is one batched product ``basis [P, 6] @ coef^T [T, 6, K]``, and
+the gradient with respect to the coefficients is ``basis^T @ dL/dexponent [T, P, K]``.
+
+CPU costs that shaped the code: the ``[T, P, K]`` tensors are the hot data, so ops run in place
+where they can; comparisons and masked fills are several times dearer than arithmetic and are
+avoided; ``exp`` of very negative numbers (underflow, -inf) leaves the fast vector path.
 
 Per pixel, with ``alpha_k = min(0.99, exp(exponent))`` (0 below 1/255), ``T_k = prod_{j<k} (1 - alpha_j)``
 and ``w_k = alpha_k T_k`` (0 from the early stop on), the outputs are ``sum_k w_k f_k`` for the
@@ -27,7 +31,9 @@ ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
 ALPHA_MAX = 0.99
 LOG_ALPHA_MAX = math.log(ALPHA_MAX)
 EXPONENT_FLOOR = -30.0  # below log(1/255) and log(1e-4); exp of it is far from subnormal
-TRANSMITTANCE_MIN = 1e-4  # a fragment that would push T to or below this ends the pixel's compositing
+TRANSMITTANCE_MIN = 1e-4  # a fragment that would push T below this ends the pixel's compositing
+LOG_TRANSMITTANCE_MIN = math.log(TRANSMITTANCE_MIN)
+STOPPED_LOG_T = 2.0 * EXPONENT_FLOOR  # log transmittance given to the fragments after the early stop
 
 
 def tile_basis(tile_size: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
@@ -57,35 +63,47 @@ def _below(value: float, dtype: torch.dtype) -> float:
 
 
 def _composite_forward(coef, basis, features):
-    """One block: ``coef [T, K, 6]``, ``features [T, K, F]`` -> (out ``[T, P, F]``, alpha, weight ``[T, K, P]``)."""
-    T, K, _ = coef.shape
-    P = basis.shape[0]
-    exponent = torch.mm(coef.reshape(T * K, 6), basis.t()).reshape(T, K, P)
+    """One block: ``coef [T, K, 6]``, ``features [T, K, F]`` -> (out ``[T, P, F]``, and for the
+    backward pass alpha, log(1 - alpha) and the weights, each ``[T, P, K]``).
+
+    The per-pixel work is laid out ``[T, P, K]`` (depth order last): the scans along ``K`` then run
+    over contiguous memory, about 2.5x faster on CPU than along a middle dimension.
+    """
+    exponent = torch.matmul(basis, coef.transpose(1, 2))  # [T, P, K]
     # alpha = min(0.99, o exp(-sigma)), 0 below 1/255; the clamp is taken on the exponent, and its
     # floor (far below log(1/255)) keeps exp away from subnormal numbers, which are very slow on CPUs
     alpha = F.threshold(exponent.clamp_(EXPONENT_FLOOR, LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0)
-    one_minus = 1.0 - alpha
-    # transmittance after each Gaussian, by a scan in the log domain (cumprod would run into subnormals)
-    t_incl = torch.cumsum(torch.log(one_minus), dim=1).clamp_(min=EXPONENT_FLOOR).exp_()
-    # transmittance before each Gaussian, 0 from the early stop on (T is non-increasing along K)
-    t_used = F.threshold(t_incl, TRANSMITTANCE_MIN, 0.0).div_(one_minus)
-    weight = t_used.mul_(alpha)  # [T, K, P]
-    out = torch.bmm(weight.transpose(1, 2), features)  # [T, P, F]
-    return out, alpha, weight
+    log_one_minus = torch.log(1.0 - alpha)
+    # log transmittance after each Gaussian, by a scan in the log domain (cumprod would run into subnormals)
+    log_t_incl = torch.cumsum(log_one_minus, dim=2)
+    # transmittance before each Gaussian, exp(scan - own term), and from the early stop on (where
+    # the transmittance after the Gaussian is at or below 1e-4; it is non-increasing along K)
+    # exp(STOPPED_LOG_T - own term) < 1e-26: nothing in float32 sums, and unlike exp(-inf) or an
+    # underflowing exp it stays on the CPU's fast exp path (those are 30-50x slower)
+    t_used = F.threshold(log_t_incl, LOG_TRANSMITTANCE_MIN, STOPPED_LOG_T).sub_(log_one_minus).exp_()
+    weight = t_used.mul_(alpha)  # [T, P, K]
+    out = torch.bmm(weight, features)  # [T, P, F]
+    return out, (alpha, log_one_minus, weight)
 
 
-def _composite_backward(grad_out, basis, features, alpha, weight):
-    """One block: (grad of coef ``[T, K, 6]``, grad of features ``[T, K, F]``) from grad of out ``[T, P, F]``."""
-    T, K, P = alpha.shape
-    grad_features = torch.bmm(weight, grad_out)  # [T, K, F]
-    contrib = torch.bmm(features, grad_out.transpose(1, 2)).mul_(weight)  # [T, K, P]: w (f . g)
-    scan = torch.cumsum(contrib, dim=1)
-    total = scan[:, -1:, :].clone()
-    suffix = scan.neg_().add_(total)  # sum over the Gaussians behind, same pixel (in place)
+def _composite_backward(grad_out, basis, features, may_clamp, alpha, log_one_minus, weight):
+    """One block: (grad of coef ``[T, K, 6]``, grad of features ``[T, K, F]``) from grad of out ``[T, P, F]``;
+    ``may_clamp [T, K]``: the slots whose opacity reaches the 0.99 clamp."""
+    grad_features = torch.bmm(weight.transpose(1, 2), grad_out)  # [T, K, F]
+    contrib = torch.bmm(grad_out, features.transpose(1, 2)).mul_(weight)  # [T, P, K]: w (f . g)
+    scan = torch.cumsum(contrib, dim=2)
+    minus_suffix = scan.sub_(scan[..., -1:].clone())  # -(sum over the Gaussians behind, same pixel)
+    odds = torch.neg(log_one_minus).exp_().mul_(alpha)  # alpha / (1 - alpha)
     # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
     # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
-    d_exponent = contrib.sub_(suffix.mul_(alpha / (1.0 - alpha))).masked_fill_(alpha >= ALPHA_MAX, 0.0)
-    grad_coef = torch.mm(d_exponent.reshape(T * K, P), basis).reshape(T, K, 6)
+    d_exponent = contrib.add_(minus_suffix.mul_(odds))
+    # clamped fragments (alpha = 0.99) have no gradient; only Gaussians with opacity >= 0.99 can
+    # reach the clamp, so only their columns are checked (a dense mask costs a fifth of the backward)
+    if may_clamp.any():
+        tile_idx, slot_idx = may_clamp.nonzero(as_tuple=True)
+        clamped = alpha[tile_idx, :, slot_idx] >= ALPHA_MAX  # [n, P]
+        d_exponent[tile_idx, :, slot_idx] = d_exponent[tile_idx, :, slot_idx].masked_fill_(clamped, 0.0)
+    grad_coef = torch.matmul(basis.t(), d_exponent).transpose(1, 2)  # [T, K, 6]
     return grad_coef, grad_features
 
 
@@ -94,37 +112,43 @@ class CompositeBlocks(torch.autograd.Function):
     assembled once, not once per block).
 
     Inputs: ``coef [S, 6]`` and ``features [S, F]`` of all slots, block after block, block ``b``
-    holding ``T_b x K_b`` slots in tile-major order; ``basis [P, 6]``; ``shapes``: the ``(T_b, K_b)``.
+    holding ``T_b x K_b`` slots in tile-major order; ``basis [P, 6]``; ``may_clamp [S]`` bool: slots
+    whose opacity is at least 0.99 (only they can reach the alpha clamp); ``shapes``: the ``(T_b, K_b)``.
     Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
     """
 
     @staticmethod
-    def forward(ctx, coef, basis, features, shapes):
+    def forward(ctx, coef, basis, features, may_clamp, shapes):
+        # without a backward pass to come (no_grad renders) the per-block tensors are dropped at
+        # once, so the next block reuses their memory
+        keep = ctx.needs_input_grad[0] or ctx.needs_input_grad[2]
         outs, saved, start = [], [], 0
         for T, K in shapes:
             end = start + T * K
-            out, alpha, weight = _composite_forward(coef[start:end].reshape(T, K, 6), basis, features[start:end].reshape(T, K, -1))
+            out, for_backward = _composite_forward(coef[start:end].reshape(T, K, 6), basis, features[start:end].reshape(T, K, -1))
             outs.append(out)
-            saved.append((alpha, weight))
+            if keep:
+                saved.append(for_backward)
+            del for_backward
             start = end
-        ctx.save_for_backward(basis, features)
+        ctx.save_for_backward(basis, features, may_clamp)
         ctx.blocks = saved
         ctx.shapes = shapes
         return torch.cat(outs) if outs else features.new_zeros(0, basis.shape[0], features.shape[1])
 
     @staticmethod
     def backward(ctx, grad_out):
-        basis, features = ctx.saved_tensors
+        basis, features, may_clamp = ctx.saved_tensors
         grad_coef = torch.empty(features.shape[0], 6, dtype=features.dtype, device=features.device)
         grad_features = torch.empty_like(features)
         start, tile_start = 0, 0
-        for (T, K), (alpha, weight) in zip(ctx.shapes, ctx.blocks):
+        for (T, K), for_backward in zip(ctx.shapes, ctx.blocks):
             end = start + T * K
             g_coef, g_feat = _composite_backward(
-                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1), alpha, weight
+                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1), may_clamp[start:end].reshape(T, K), *for_backward
             )
             grad_coef[start:end] = g_coef.reshape(T * K, 6)
             grad_features[start:end] = g_feat.reshape(T * K, -1)
             start, tile_start = end, tile_start + T
         ctx.blocks = None
-        return grad_coef, None, grad_features, None
+        return grad_coef, None, grad_features, None, None

@@ -95,8 +95,12 @@ def test_gaussian_parameter_gradients_match_finite_differences(renderer, param):
         assert torch.allclose(analytic, numeric, rtol=1e-4, atol=1e-6), (param, analytic, numeric)
 
 
-def test_gradients_match_reference_autograd():
+@pytest.mark.parametrize("saturated", [False, True], ids=["plain", "saturated"])
+def test_gradients_match_reference_autograd(saturated):
     scene, pose = edge_case_scene(seed=8, sh_degree=2)
+    if saturated:  # every third Gaussian opaque: alpha reaches the 0.99 clamp near its centre
+        opaque = torch.arange(len(scene.opacities)) % 3 == 0
+        scene = dataclasses.replace(scene, opacities=torch.where(opaque, torch.ones_like(scene.opacities), scene.opacities))
     camera = edge_case_camera()
     weights = make_weights(camera, seed=2)
     background = torch.tensor([0.2, 0.3, 0.4], dtype=torch.float64)
