@@ -30,6 +30,7 @@ import time
 import torch
 
 from lsgsfw.geometry import apply_increment, look_at, pose_from_qvec_tvec
+from lsgsfw.runtime import configure_process
 from lsgsfw.types import Camera, GaussianScene
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 
@@ -181,14 +182,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--no-scaling", dest="scaling", action="store_false", help="skip the map-size check")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
+    parser.add_argument("--allocator", choices=["keep", "default"], default="keep",
+                        help="keep: glibc keeps freed memory, as the pipeline does (pipeline.allocator); default: libc defaults")
     parser.add_argument("--ply")
     parser.add_argument("--pose", type=float, nargs=7)
     parser.add_argument("--intrinsics", type=float, nargs=4)
     parser.add_argument("--size", type=int, nargs=2)
     args = parser.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    configure_process(args.threads, args.allocator)
     print_machine(argv)
+    print(f"allocator: {args.allocator}")
     if args.ply:
         run_ply(args)
     else:

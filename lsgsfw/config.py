@@ -33,6 +33,9 @@ class PipelineConfig:
     # extra threads cost more than they give, and an oversubscribed machine makes spinning threads
     # 10-50x slower. Parallelise over queries/jobs instead (joblib launcher, sharding). 0: torch default.
     num_threads: int = 1
+    # keep: glibc keeps freed memory for reuse instead of page-faulting it back in every render
+    # (lsgsfw/runtime.py; ~25 % of a 160x120 forward+backward); default: the C library's behaviour
+    allocator: str = "keep"
     relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood

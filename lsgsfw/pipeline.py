@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from .geometry import camera_center, center_error, rotation_error_deg
 from .localizer import Localizer, QueryOutcome, StageError, Stages
 from .plugin import get_plugin_system
+from .runtime import configure_process
 from .types import View
 
 log = logging.getLogger("lsgsfw")
@@ -155,8 +156,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     run_dir = Path(cfg.output_dir)
     claim_run_dir(run_dir, cfg)
     torch.manual_seed(cfg.seed)
-    if cfg.pipeline.num_threads > 0:
-        torch.set_num_threads(cfg.pipeline.num_threads)
+    configure_process(cfg.pipeline.num_threads, cfg.pipeline.allocator)
     results_path = run_dir / "results.jsonl"
 
     t0 = time.perf_counter()

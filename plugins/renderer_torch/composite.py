@@ -57,6 +57,32 @@ def exponent_coefficients(
     return torch.stack([const, a * mx + b * my, b * mx + c * my, -ha, -b, -hc], -1)
 
 
+def exponent_coefficients_backward(
+    means_local: torch.Tensor,  # [S, 2]
+    conics: torch.Tensor,  # [S, 3]
+    coef: torch.Tensor,  # [S, 6] from exponent_coefficients
+    grad_coef: torch.Tensor,  # [S, 6]
+) -> torch.Tensor:
+    """``[S, 6]`` gradient with respect to (mean x, mean y, a, b, c, log opacity) of :func:`exponent_coefficients`.
+
+    With ``coef = [lo - q(m), a mx + b my, b mx + c my, -a/2, -b, -c/2]``:
+    d/dm = -g0 (coef1, coef2) + (a g1 + b g2, b g1 + c g2), d/da = -g0 mx^2/2 + g1 mx - g3/2,
+    d/db = -g0 mx my + g1 my + g2 mx - g4, d/dc = -g0 my^2/2 + g2 my - g5/2, d/dlo = g0.
+    """
+    mx, my = means_local.unbind(-1)
+    a, b, c = conics.unbind(-1)
+    g0, g1, g2, g3, g4, g5 = grad_coef.unbind(-1)
+    half_g0 = 0.5 * g0
+    return torch.stack([
+        a * g1 + b * g2 - g0 * coef[:, 1],
+        b * g1 + c * g2 - g0 * coef[:, 2],
+        (g1 - half_g0 * mx) * mx - 0.5 * g3,
+        g1 * my + g2 * mx - g0 * mx * my - g4,
+        (g2 - half_g0 * my) * my - 0.5 * g5,
+        g0,
+    ], -1)
+
+
 def _below(value: float, dtype: torch.dtype) -> float:
     """The largest ``dtype`` number below ``value``: ``threshold(x, _below(v), 0)`` keeps ``x >= v``."""
     return torch.nextafter(torch.tensor(value, dtype=dtype), torch.tensor(0.0, dtype=dtype)).item()
@@ -108,20 +134,25 @@ def _composite_backward(grad_out, basis, features, may_clamp, alpha, log_one_min
 
 
 class CompositeBlocks(torch.autograd.Function):
-    """Composite all blocks in one autograd node (so that the gradients of the per-slot inputs are
-    assembled once, not once per block).
+    """Composite all blocks in one autograd node, from the per-slot Gaussian rows to the tile
+    pixels (so that the gradients of the slots are assembled once, in closed form, not through a
+    graph of slices and per-block pieces).
 
-    Inputs: ``coef [S, 6]`` and ``features [S, F]`` of all slots, block after block, block ``b``
-    holding ``T_b x K_b`` slots in tile-major order; ``basis [P, 6]``; ``may_clamp [S]`` bool: slots
-    whose opacity is at least 0.99 (only they can reach the alpha clamp); ``shapes``: the ``(T_b, K_b)``.
-    Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
+    Inputs: ``slots [S, 6 + F]`` = (mean x, mean y, conic a, b, c, log opacity, features) of all
+    slots, block after block, block ``b`` holding ``T_b x K_b`` slots in tile-major order;
+    ``centres [S, 2]``: the pixel centre of each slot's tile (no gradient); ``basis [P, 6]``;
+    ``may_clamp [S]`` bool: slots whose opacity is at least 0.99 (only they can reach the alpha
+    clamp); ``shapes``: the ``(T_b, K_b)``. Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
     """
 
     @staticmethod
-    def forward(ctx, coef, basis, features, may_clamp, shapes):
+    def forward(ctx, slots, centres, basis, may_clamp, shapes):
+        means_local = slots[:, 0:2] - centres
+        coef = exponent_coefficients(means_local, slots[:, 2:5], slots[:, 5])  # [S, 6]
+        features = slots[:, 6:]
         # without a backward pass to come (no_grad renders) the per-block tensors are dropped at
         # once, so the next block reuses their memory
-        keep = ctx.needs_input_grad[0] or ctx.needs_input_grad[2]
+        keep = ctx.needs_input_grad[0]
         outs, saved, start = [], [], 0
         for T, K in shapes:
             end = start + T * K
@@ -131,24 +162,28 @@ class CompositeBlocks(torch.autograd.Function):
                 saved.append(for_backward)
             del for_backward
             start = end
-        ctx.save_for_backward(basis, features, may_clamp)
+        if keep:
+            ctx.save_for_backward(slots, means_local, coef, basis, may_clamp)
         ctx.blocks = saved
         ctx.shapes = shapes
-        return torch.cat(outs) if outs else features.new_zeros(0, basis.shape[0], features.shape[1])
+        return torch.cat(outs) if outs else slots.new_zeros(0, basis.shape[0], features.shape[1])
 
     @staticmethod
     def backward(ctx, grad_out):
-        basis, features, may_clamp = ctx.saved_tensors
-        grad_coef = torch.empty(features.shape[0], 6, dtype=features.dtype, device=features.device)
-        grad_features = torch.empty_like(features)
+        slots, means_local, coef, basis, may_clamp = ctx.saved_tensors
+        features = slots[:, 6:]
+        grad_coef = torch.empty_like(coef)
+        grad_slots = torch.empty_like(slots)
         start, tile_start = 0, 0
         for (T, K), for_backward in zip(ctx.shapes, ctx.blocks):
             end = start + T * K
             g_coef, g_feat = _composite_backward(
-                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1), may_clamp[start:end].reshape(T, K), *for_backward
+                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1),
+                may_clamp[start:end].reshape(T, K), *for_backward
             )
             grad_coef[start:end] = g_coef.reshape(T * K, 6)
-            grad_features[start:end] = g_feat.reshape(T * K, -1)
+            grad_slots[start:end, 6:] = g_feat.reshape(T * K, -1)
             start, tile_start = end, tile_start + T
         ctx.blocks = None
-        return grad_coef, None, grad_features, None, None
+        grad_slots[:, :6] = exponent_coefficients_backward(means_local, slots[:, 2:5], coef, grad_coef)
+        return grad_slots, None, None, None, None
