@@ -43,5 +43,8 @@ class LaplacianRefinerConfig:
     # 100 % at (0.1 deg, 0.2 m) and the same medians (0.0394 deg / 0.0295 m) while cutting the median
     # refinement time from 22.5 s to 18.9 s (patience 15: 85.7 %, 14.8 s). `experiment=paper` turns it off.
     early_stopping: bool = True
-    patience: int = 30  # iterations (of the last pyramid level) without an improvement of at least min_delta (relative)
+    patience: int = 30  # iterations without an improvement of at least min_delta (relative)
+    # last: only the finest pyramid level stops early; all: a coarse level that stalls for `patience`
+    # iterations also hands over to the next level (its remaining iterations are not run)
+    early_stopping_levels: str = "last"
     min_delta: float = 1e-4

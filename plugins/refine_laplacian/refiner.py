@@ -65,6 +65,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.mask must be one of {', '.join(MASKS)}, got {self.cfg.mask!r}")
         if self.cfg.translation_scale not in ("median_depth", "none"):
             raise ValueError(f"refiner.translation_scale must be 'median_depth' or 'none', got {self.cfg.translation_scale!r}")
+        if self.cfg.early_stopping_levels not in ("last", "all"):
+            raise ValueError(f"refiner.early_stopping_levels must be 'last' or 'all', got {self.cfg.early_stopping_levels!r}")
         if self.cfg.iterations < 1 or self.cfg.pyramid_levels < 1:
             raise ValueError("refiner.iterations and refiner.pyramid_levels must be >= 1")
 
@@ -192,9 +194,13 @@ class LaplacianRefiner(Refiner):
                 if scheduler is not None:
                     scheduler.step()
                 stale = 0 if improved else stale + 1
-                if cfg.early_stopping and level_index == len(levels) - 1 and stale >= cfg.patience:
-                    stop_reason, stop_details = "early_stop", f"no relative improvement >= {cfg.min_delta} for {stale} iterations"
-                    break
+                if cfg.early_stopping and stale >= cfg.patience:
+                    if level_index == len(levels) - 1:
+                        stop_reason, stop_details = "early_stop", f"no relative improvement >= {cfg.min_delta} for {stale} iterations"
+                        break
+                    if cfg.early_stopping_levels == "all":  # a stalled coarse level hands over to the next one
+                        info["handed_over_at"] = iteration
+                        break
             loop_seconds += time.perf_counter() - loop_start
             if stop_reason.startswith("non_finite"):
                 break

@@ -102,7 +102,10 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     touches = _ellipse_touches_tile(proj, pair, (tx0_r + col_in_box) * tile_size, (ty0_r + row_in_box) * tile_size, tile_size)
     pair, rank_r = pair[touches], rank_r[touches]
     tile = (base_r + row_in_box * tiles_x + col_in_box)[touches]
-    order = torch.argsort(tile * m + rank_r)
+    key = tile * m + rank_r
+    if (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1) * m < 2**31:
+        key = key.int()  # 32-bit keys sort about twice as fast for large R
+    order = torch.argsort(key)
     return TileIntersections(tile[order], pair[order], tiles_x, tiles_y)
 
 

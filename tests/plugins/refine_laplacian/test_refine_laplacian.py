@@ -96,6 +96,26 @@ def test_early_stopping_stops_before_the_last_iteration():
     assert result.stop_reason == "early_stop" and result.pose_history.shape[0] < 200
 
 
+@pytest.mark.parametrize("levels_mode", ["last", "all"])
+def test_early_stopping_of_coarse_levels_follows_early_stopping_levels(levels_mode):
+    case = plane_refine_case()
+    cfg = LaplacianRefinerConfig(iterations=200, pyramid_levels=2, early_stopping=True, patience=5, min_delta=0.5,
+                                 early_stopping_levels=levels_mode)
+    result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    coarse, fine = result.diagnostics["levels"]
+    if levels_mode == "all":  # the coarse level stalls (min_delta 0.5) and hands over early
+        assert coarse["handed_over_at"] < 99 and "handed_over_at" not in fine
+    else:
+        assert "handed_over_at" not in coarse
+    assert result.stop_reason == "early_stop"
+    assert result.diagnostics["best_iteration"] > coarse.get("handed_over_at", 99)  # best pose from the fine level
+
+
+def test_unknown_early_stopping_levels_is_rejected():
+    with pytest.raises(ValueError, match="early_stopping_levels"):
+        LaplacianRefiner(LaplacianRefinerConfig(early_stopping_levels="coarse"))
+
+
 def test_pyramid_levels_run_coarse_to_fine():
     case = plane_refine_case()
     result = LaplacianRefiner(LaplacianRefinerConfig(iterations=21, pyramid_levels=2, refine_scale=1.0)).refine(
