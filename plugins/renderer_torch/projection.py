@@ -15,8 +15,7 @@ from dataclasses import dataclass
 
 import torch
 
-from lsgsfw.geometry import quat_to_rotmat
-
+from .ewa import ProjectRows
 from .sh import sh_to_color
 
 ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
@@ -136,59 +135,36 @@ def project(
     antialiased: bool,
 ) -> ProjectedGaussians:
     """Differentiable projection of the candidate pairs; drops those that do not touch the image."""
-    R = cam_from_world[pose_index, :3, :3]  # [M, 3, 3]
-    t = cam_from_world[pose_index, :3, 3]  # [M, 3]
-    mean = means[gaussian_index]  # [M, 3]
-    p = (R @ mean[:, :, None])[..., 0] + t  # [M, 3] camera coordinates
-    x, y, z = p.unbind(-1)
-    in_depth = (z > near) & (z < far)
-    z = torch.where(in_depth, z, torch.ones_like(z))  # keeps gradients finite for rows dropped below
-    lx_max, lx_min, ly_max, ly_min = intr.limits
-    tx = z * (x / z).clamp(lx_min, lx_max)
-    ty = z * (y / z).clamp(ly_min, ly_max)
-    zero = torch.zeros_like(z)
-    J = torch.stack(
-        [intr.fx / z, zero, -intr.fx * tx / (z * z), zero, intr.fy / z, -intr.fy * ty / (z * z)], -1
-    ).reshape(-1, 2, 3)  # [M, 2, 3]
-    rot = quat_to_rotmat(quats[gaussian_index])  # [M, 3, 3]
-    RS = rot * scales[gaussian_index][:, None, :]  # [M, 3, 3] columns scaled
-    JW = J @ R  # [M, 2, 3]
-    A = JW @ RS  # [M, 2, 3]; cov2d = A A^T
-    cov_xx = (A[:, 0] * A[:, 0]).sum(-1)
-    cov_xy = (A[:, 0] * A[:, 1]).sum(-1)
-    cov_yy = (A[:, 1] * A[:, 1]).sum(-1)
-    det_raw = cov_xx * cov_yy - cov_xy * cov_xy
-    cov_xx = cov_xx + eps2d
-    cov_yy = cov_yy + eps2d
-    det = cov_xx * cov_yy - cov_xy * cov_xy
-    ok_det = det > 0
-    det_safe = torch.where(ok_det, det, torch.ones_like(det))
-    conics = torch.stack([cov_yy / det_safe, -cov_xy / det_safe, cov_xx / det_safe], -1)  # [M, 3]
-    opac = opacities[gaussian_index]
-    if antialiased:
-        opac = opac * (det_raw / det_safe).clamp_min(0.0).sqrt()
-    u = intr.fx * x / z + intr.cx
-    v = intr.fy * y / z + intr.cy
+    rotations = cam_from_world[:, :3, :3]  # [B, 3, 3]
+    translations = cam_from_world[:, :3, 3]  # [B, 3]
+    mean = means.index_select(0, gaussian_index)  # [M, 3]
+    means2d, conics, depths, opac, cov_diag, ok = ProjectRows.apply(
+        mean, quats.index_select(0, gaussian_index), scales.index_select(0, gaussian_index),
+        opacities.index_select(0, gaussian_index), rotations.index_select(0, pose_index),
+        translations.index_select(0, pose_index), (intr.fx, intr.fy, intr.cx, intr.cy), intr.limits,
+        near, far, eps2d, antialiased,
+    )
     with torch.no_grad():
         # alpha >= 1/255 inside the ellipse d^T S^-1 d <= 2 log(255 o); its bounding box:
         r2 = 2.0 * torch.log((opac * 255.0).clamp_min(1.0))
-        ext_x = (r2 * cov_xx.clamp_min(0)).sqrt()
-        ext_y = (r2 * cov_yy.clamp_min(0)).sqrt()
+        ext = (r2[:, None] * cov_diag.clamp_min(0)).sqrt()  # [M, 2]
+        u, v = means2d.unbind(-1)
         visible = (
-            in_depth & ok_det & (opac >= ALPHA_MIN)
-            & (u + ext_x >= 0.5) & (u - ext_x <= intr.width - 0.5)
-            & (v + ext_y >= 0.5) & (v - ext_y <= intr.height - 0.5)
+            ok & (opac >= ALPHA_MIN)
+            & (u + ext[:, 0] >= 0.5) & (u - ext[:, 0] <= intr.width - 0.5)
+            & (v + ext[:, 1] >= 0.5) & (v - ext[:, 1] <= intr.height - 0.5)
         )
         keep = visible.nonzero()[:, 0]
-    centers = -(R[keep].transpose(1, 2) @ t[keep][:, :, None])[..., 0]  # [M, 3] camera centres
-    colors = sh_to_color(sh[gaussian_index[keep]], mean[keep] - centers)
+    centers = -(rotations.transpose(1, 2) @ translations[:, :, None])[..., 0]  # [B, 3] camera centres
+    kept_gaussians, kept_poses = gaussian_index[keep], pose_index[keep]
+    colors = sh_to_color(sh.index_select(0, kept_gaussians), mean[keep] - centers.index_select(0, kept_poses))
     return ProjectedGaussians(
-        pose_index=pose_index[keep],
-        gaussian_index=gaussian_index[keep],
-        means2d=torch.stack([u, v], -1)[keep],
+        pose_index=kept_poses,
+        gaussian_index=kept_gaussians,
+        means2d=means2d[keep],
         conics=conics[keep],
-        depths=z[keep],
+        depths=depths[keep],
         opacities=opac[keep],
         colors=colors,
-        extents=torch.stack([ext_x, ext_y], -1)[keep],
+        extents=ext[keep],
     )
