@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass
@@ -39,6 +39,9 @@ class LaplacianRefinerConfig:
     authors_threshold: float = 0.02
     authors_drop_ratio: float = 0.5
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; iterations split evenly
+    # explicit iterations per level, coarse to fine (one entry per level, summing to `iterations`);
+    # empty: the even split
+    level_iterations: list[int] = field(default_factory=list)
     # On by default with patience 30: on synthetic `small` (14 queries, 2 jobs in parallel) it kept
     # 100 % at (0.1 deg, 0.2 m) and the same medians (0.0394 deg / 0.0295 m) while cutting the median
     # refinement time from 22.5 s to 18.9 s (patience 15: 85.7 %, 14.8 s). `experiment=paper` turns it off.

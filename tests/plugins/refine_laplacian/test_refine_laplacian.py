@@ -127,6 +127,20 @@ def test_pyramid_levels_run_coarse_to_fine():
     assert result.diagnostics["best_iteration"] >= 10  # the best pose comes from the finest level
 
 
+def test_level_iterations_set_the_split():
+    case = plane_refine_case()
+    cfg = LaplacianRefinerConfig(iterations=12, pyramid_levels=2, level_iterations=[4, 8], early_stopping=False)
+    result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert [level["iterations"] for level in result.diagnostics["levels"]] == [4, 8]
+    assert result.pose_history.shape[0] == 12
+
+
+@pytest.mark.parametrize("split", [[4], [4, 9], [0, 12]])
+def test_level_iterations_must_match_levels_and_iterations(split):
+    with pytest.raises(ValueError, match="level_iterations"):
+        LaplacianRefiner(LaplacianRefinerConfig(iterations=12, pyramid_levels=2, level_iterations=split))
+
+
 def test_mask_fraction_is_reported():
     case = plane_refine_case()
     result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, tau=0.5)).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())

@@ -1,0 +1,108 @@
+"""Benchmark: Phase-3 refinement settings re-run from the Phase-2 poses recorded in a run directory.
+
+The search is the same for every setting, so re-refining the recorded Phase-2 poses compares
+refiner settings on exactly the inputs the pipeline gave them, at a fraction of the cost of
+whole runs. Each ``--variant`` is a comma-separated list of ``refiner.*`` overrides (empty: the
+run's own refiner config):
+
+    python benchmarks/bench_phase3_from_run.py RUN_DIR --variant "" --variant "pyramid_levels=3"
+
+Prints the machine, the command, and per variant: recall at the run's thresholds, median
+rotation / centre error (all queries and the challenging subset), median iterations and median
+refinement seconds per query.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from lsgsfw.config import EvalConfig
+from lsgsfw.data import load_dataset
+from lsgsfw.eval.records import load_records
+from lsgsfw.geometry import center_error, pose_from_qvec_tvec, rotation_error_deg
+from lsgsfw.plugin import get_plugin_system
+from lsgsfw.runtime import configure_process
+
+
+def parse_variant(text: str) -> dict[str, str]:
+    overrides = {}
+    for item in filter(None, (part.strip() for part in re.split(r",(?![^\[]*\])", text))):  # not inside [...]
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--variant items are key=value, got {item!r}")
+        overrides[key.strip()] = value.strip()
+    return overrides
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--variant", action="append", default=None, help="refiner overrides, e.g. 'pyramid_levels=3,patience=20'")
+    parser.add_argument("--limit", type=int, default=0, help="at most this many queries (0: all)")
+    args = parser.parse_args(argv)
+    variants = args.variant if args.variant is not None else [""]
+    cfg = OmegaConf.load(args.run_dir / "run_config.yaml")
+    configure_process(cfg.pipeline.get("num_threads", 1), cfg.pipeline.get("allocator", "keep"))
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} threads), load {load}")
+    print("command: python benchmarks/bench_phase3_from_run.py " + " ".join(f"'{a}'" if (" " in a or not a) else a for a in argv))
+
+    dataset = load_dataset(cfg.dataset)
+    scene = dataset.load_scene()
+    registry = get_plugin_system().registry
+    renderer = registry.create("renderer", cfg.renderer)
+    views = {view.name: view for view in dataset.queries}
+    records = [r for r in load_records(args.run_dir / "results.jsonl") if "2" in r["phases"] and r["name"] in views]
+    if args.limit:
+        records = records[: args.limit]
+    # eval settings do not change results and are not in run_config.yaml
+    thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
+    print(f"{len(records)} queries with a Phase-2 pose from {args.run_dir}")
+
+    for variant in variants:
+        overrides = {key: _yaml_value(value) for key, value in parse_variant(variant).items()}
+        refiner_cfg = OmegaConf.merge(cfg.refiner, OmegaConf.create(overrides))
+        refiner = registry.create("refiner", refiner_cfg)
+        rows = []
+        for record in records:
+            view = views[record["name"]]
+            start = pose_from_qvec_tvec(record["phases"]["2"]["qvec"], record["phases"]["2"]["tvec"])
+            t0 = time.perf_counter()
+            result = refiner.refine(view.load_image(), view.camera, start, scene, renderer)
+            seconds = time.perf_counter() - t0
+            pose = result.cam_from_world.double()
+            rows.append({
+                "rot": float(rotation_error_deg(pose, view.cam_from_world)), "ctr": float(center_error(pose, view.cam_from_world)),
+                "its": int(result.pose_history.shape[0]), "s": seconds, "challenging": bool(view.metadata.get("challenging", False)),
+            })
+        print(f"\nvariant [{variant or 'run config'}]")
+        for subset, chosen in (("all", rows), ("challenging", [r for r in rows if r["challenging"]])):
+            if not chosen:
+                continue
+            recall = " ".join(f"{sum(r['rot'] <= a and r['ctr'] <= b for r in chosen) / len(chosen) * 100:.1f}%@({a:g},{b:g})" for a, b in thresholds)
+            med = lambda key: statistics.median(r[key] for r in chosen)  # noqa: E731
+            print(f"  {subset:11s} n={len(chosen):2d} {recall} | median rot {med('rot'):.4f} deg, centre {med('ctr'):.4f} | "
+                  f"{med('its'):.0f} it | {med('s'):.2f} s/query")
+    return 0
+
+
+def _yaml_value(text: str):
+    """'3' -> 3, 'true' -> True, 'none' -> 'none' (as Hydra's command line would read it)."""
+    import yaml
+
+    value = yaml.safe_load(text)
+    return text if value is None else value
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
