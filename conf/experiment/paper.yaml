@@ -15,6 +15,7 @@ searcher:
   beta: 0.2
 refiner:
   iterations: 200
+  level_split: []  # split evenly over the pyramid levels
   lr: 0.018
   cosine_annealing: true
   early_stopping: false  # the paper runs all 200 iterations

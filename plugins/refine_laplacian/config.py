@@ -10,7 +10,14 @@ class LaplacianRefinerConfig:
     """Adam on a se(3) increment of cam_from_world with a Laplacian reliability mask (paper Sec. III-D)."""
 
     name: str = "laplacian"
-    iterations: int = 200
+    # 140 iterations, 60 at half and 80 at full resolution, by default (the paper: 200, split evenly
+    # here; `experiment=paper`). Re-refining the 14 Phase-2 poses of a default run of synthetic
+    # `small` (benchmarks/bench_phase3_from_run.py RUN --variant '' --variant
+    # 'iterations=140,level_split=[3,4]'; the even split of 200 plateaus at half resolution after
+    # about 60 iterations, and the full-resolution level converges within about 60): median
+    # 0.0365 deg / 0.027 m against 0.0415 deg / 0.029 m, the same recall (85.7 % at (0.1 deg, 0.2 m)
+    # in that re-run), 15.1 s against 19.0 s per query; 120 iterations (50 + 70) lost one more query.
+    iterations: int = 140
     lr: float = 0.018  # Adam learning rate of both rotation (radians) and translation (units of depth_scale)
     cosine_annealing: bool = True  # lr follows a cosine from lr to lr_min over all iterations
     lr_min: float = 0.0
@@ -38,16 +45,18 @@ class LaplacianRefinerConfig:
     authors_grid: int = 10
     authors_threshold: float = 0.02
     authors_drop_ratio: float = 0.5
-    pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; iterations split evenly
-    # explicit iterations per level, coarse to fine (one entry per level, summing to `iterations`);
-    # empty: the even split
-    level_iterations: list[int] = field(default_factory=list)
+    pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution
+    # relative share of the iterations per level, coarse to fine (one weight per level; the finest
+    # level takes the rounding remainder); empty: the even split
+    level_split: list[float] = field(default_factory=lambda: [3.0, 4.0])
     # On by default with patience 30: on synthetic `small` (14 queries, 2 jobs in parallel) it kept
     # 100 % at (0.1 deg, 0.2 m) and the same medians (0.0394 deg / 0.0295 m) while cutting the median
     # refinement time from 22.5 s to 18.9 s (patience 15: 85.7 %, 14.8 s). `experiment=paper` turns it off.
     early_stopping: bool = True
     patience: int = 30  # iterations without an improvement of at least min_delta (relative)
     # last: only the finest pyramid level stops early; all: a coarse level that stalls for `patience`
-    # iterations also hands over to the next level (its remaining iterations are not run)
+    # iterations also hands over to the next level (its remaining iterations are not run). On
+    # synthetic `small` with 3 levels `all` never triggered (the coarse losses keep improving by
+    # more than min_delta), so `last` stays the default.
     early_stopping_levels: str = "last"
     min_delta: float = 1e-4

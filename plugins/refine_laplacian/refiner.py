@@ -69,19 +69,20 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.early_stopping_levels must be 'last' or 'all', got {self.cfg.early_stopping_levels!r}")
         if self.cfg.iterations < 1 or self.cfg.pyramid_levels < 1:
             raise ValueError("refiner.iterations and refiner.pyramid_levels must be >= 1")
-        split = list(self.cfg.level_iterations)
-        if split and (len(split) != self.cfg.pyramid_levels or sum(split) != self.cfg.iterations or min(split) < 1):
+        split = list(self.cfg.level_split)
+        if split and (len(split) != self.cfg.pyramid_levels or min(split) <= 0):
             raise ValueError(
-                f"refiner.level_iterations={split} needs one positive entry per pyramid level ({self.cfg.pyramid_levels}) "
-                f"summing to refiner.iterations={self.cfg.iterations}"
+                f"refiner.level_split={split} needs one positive weight per pyramid level ({self.cfg.pyramid_levels}); "
+                f"refiner.level_split=[] splits evenly"
             )
 
     # ------------------------------------------------------------------ setup
     def _levels(self, query: torch.Tensor, camera: Camera) -> list[Level]:
         """Coarse to fine; each coarser level halves the resolution; iterations split evenly (rest to the finest)."""
         count = self.cfg.pyramid_levels
-        per_level = self.cfg.iterations // count
-        split = list(self.cfg.level_iterations) or [per_level] * (count - 1) + [self.cfg.iterations - per_level * (count - 1)]
+        weights = list(self.cfg.level_split) or [1.0] * count
+        coarse = [int(self.cfg.iterations * w / sum(weights)) for w in weights[:-1]]
+        split = [*coarse, self.cfg.iterations - sum(coarse)]
         levels = []
         for index in range(count):
             scale = self.cfg.refine_scale / 2 ** (count - 1 - index)

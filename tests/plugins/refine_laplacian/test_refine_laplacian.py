@@ -104,11 +104,11 @@ def test_early_stopping_of_coarse_levels_follows_early_stopping_levels(levels_mo
     result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
     coarse, fine = result.diagnostics["levels"]
     if levels_mode == "all":  # the coarse level stalls (min_delta 0.5) and hands over early
-        assert coarse["handed_over_at"] < 99 and "handed_over_at" not in fine
+        assert coarse["handed_over_at"] < coarse["iterations"] - 1 and "handed_over_at" not in fine
     else:
         assert "handed_over_at" not in coarse
     assert result.stop_reason == "early_stop"
-    assert result.diagnostics["best_iteration"] > coarse.get("handed_over_at", 99)  # best pose from the fine level
+    assert result.diagnostics["best_iteration"] > coarse.get("handed_over_at", coarse["iterations"] - 1)  # from the fine level
 
 
 def test_unknown_early_stopping_levels_is_rejected():
@@ -118,7 +118,7 @@ def test_unknown_early_stopping_levels_is_rejected():
 
 def test_pyramid_levels_run_coarse_to_fine():
     case = plane_refine_case()
-    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=21, pyramid_levels=2, refine_scale=1.0)).refine(
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=21, pyramid_levels=2, level_split=[], refine_scale=1.0)).refine(
         case.query, case.camera, case.init_cam_from_world, None, MockRenderer()
     )
     levels = result.diagnostics["levels"]
@@ -127,18 +127,18 @@ def test_pyramid_levels_run_coarse_to_fine():
     assert result.diagnostics["best_iteration"] >= 10  # the best pose comes from the finest level
 
 
-def test_level_iterations_set_the_split():
+def test_level_split_sets_the_iterations_per_level():
     case = plane_refine_case()
-    cfg = LaplacianRefinerConfig(iterations=12, pyramid_levels=2, level_iterations=[4, 8], early_stopping=False)
+    cfg = LaplacianRefinerConfig(iterations=14, pyramid_levels=2, level_split=[3.0, 4.0], early_stopping=False)
     result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
-    assert [level["iterations"] for level in result.diagnostics["levels"]] == [4, 8]
-    assert result.pose_history.shape[0] == 12
+    assert [level["iterations"] for level in result.diagnostics["levels"]] == [6, 8]
+    assert result.pose_history.shape[0] == 14
 
 
-@pytest.mark.parametrize("split", [[4], [4, 9], [0, 12]])
-def test_level_iterations_must_match_levels_and_iterations(split):
-    with pytest.raises(ValueError, match="level_iterations"):
-        LaplacianRefiner(LaplacianRefinerConfig(iterations=12, pyramid_levels=2, level_iterations=split))
+@pytest.mark.parametrize("split", [[1.0], [1.0, 2.0, 3.0], [0.0, 1.0]])
+def test_level_split_needs_one_positive_weight_per_level(split):
+    with pytest.raises(ValueError, match="level_split"):
+        LaplacianRefiner(LaplacianRefinerConfig(iterations=12, pyramid_levels=2, level_split=split))
 
 
 def test_mask_fraction_is_reported():
