@@ -183,6 +183,33 @@ def test_map_degradation_is_concentrated_in_bad_regions():
     assert degraded.stats["floaters"] > 0 and len(degraded.scene) < len(gt) + degraded.stats["floaters"]
 
 
+def test_render_degradation_sees_bad_regions_and_floaters():
+    """The per-pixel degradation maps: high badness where a query looks at a bad region's centre,
+    floaters only where the map has them, and one floater weight per pixel in [0, 1]."""
+    from lsgsfw_plugins.renderer_torch import TorchRenderer
+
+    from lsgsfw.data.synthetic_uav.degrade import view_centres_on_ground
+    from lsgsfw.data.synthetic_uav.generate import map_badness, render_degradation
+
+    params = preset_params("tiny")
+    scenes = plan_scenes(params)
+    degraded = scenes.degraded
+    badness = map_badness(degraded)
+    assert badness.shape == (len(degraded.scene),) and badness[-degraded.stats["floaters"]:].min() == 1.0
+    camera = scenes.camera.scaled(0.5)
+    centres = view_centres_on_ground(scenes.camera, scenes.cam_from_world, 4 * params.altitude)  # [F, 2]
+    distance = np.linalg.norm(centres[:, None] - degraded.region_centres[None], axis=-1).min(1)  # [F]
+    near, far = int(distance.argmin()), int(distance.argmax())
+    maps = render_degradation(degraded, TorchRenderer(), camera, scenes.cam_from_world[[near, far]])
+    h, w = camera.height, camera.width
+    assert maps["badness"].shape == maps["floater"].shape == (2, h, w)
+    for values in maps.values():
+        assert values.min() >= 0.0 and values.max() <= 1.0
+    centre = maps["badness"][:, h // 2 - 2 : h // 2 + 2, w // 2 - 2 : w // 2 + 2].mean((1, 2))
+    assert centre[0] > 0.3 and centre[0] > centre[1]
+    assert maps["floater"][0].max() > 0.2
+
+
 def test_photometric_variation_changes_the_image():
     params = PRESETS["tiny"]
     rng = np.random.default_rng(3)

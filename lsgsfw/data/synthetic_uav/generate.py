@@ -30,7 +30,7 @@ import torch
 from ...geometry import pose_to_qvec_tvec
 from ...interfaces import Renderer
 from ...types import Camera, GaussianScene
-from .city import LABEL_NAMES, SH_C0, City, build_city
+from .city import LABEL_FLOATER, LABEL_NAMES, SH_C0, City, build_city
 from .degrade import DegradedMap, degrade_map, flag_challenging, photometric_variation, place_bad_regions
 from .flight import flight_camera, ground_footprint, plan_flight
 from .presets import GENERATOR_VERSION, SyntheticUAVParams
@@ -91,6 +91,36 @@ def _badness_scene(scene: GaussianScene, badness: np.ndarray) -> GaussianScene:
     """The ground truth coloured grey by how badly each Gaussian is reconstructed (for coverage renders)."""
     grey = torch.from_numpy(np.repeat(badness[:, None], 3, axis=1)).to(scene.dtype)
     return GaussianScene(scene.means, scene.quats, scene.scales, scene.opacities, ((grey - 0.5) / SH_C0)[:, None, :])
+
+
+def map_badness(degraded: DegradedMap) -> np.ndarray:
+    """``[M]`` badness of each Gaussian of the degraded map: its ground-truth Gaussian's badness, 1 for floaters."""
+    floaters = degraded.labels == LABEL_FLOATER
+    badness = np.concatenate([degraded.gt_badness[degraded.gt_kept], np.ones(int(floaters.sum()))])
+    if len(badness) != len(degraded.scene) or not floaters[int(degraded.gt_kept.sum()):].all():
+        raise ValueError("degraded map is not laid out as degrade_map writes it (kept ground truth, then floaters)")
+    return badness
+
+
+@torch.no_grad()
+def render_degradation(degraded: DegradedMap, renderer: Renderer, camera: Camera, cam_from_world: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Where the map's render at ``cam_from_world`` (``[4, 4]`` or ``[B, 4, 4]``) is wrong, per pixel.
+
+    Returns ``[..., H, W]`` maps in [0, 1]: ``"floater"``, the share of the pixel's colour that
+    floaters contribute (their accumulated weight), and ``"badness"``, the alpha-weighted badness
+    of the map's surfaces behind them (floaters left out; 0 where nothing is rendered).
+    """
+    scene = degraded.scene
+    floaters = torch.from_numpy(degraded.labels == LABEL_FLOATER)
+    surface_badness = np.where(degraded.labels == LABEL_FLOATER, 0.0, map_badness(degraded))
+    floater_scene = _badness_scene(scene, floaters.double().numpy())
+    surfaces = _badness_scene(scene, surface_badness)
+    surfaces = GaussianScene(surfaces.means, surfaces.quats, surfaces.scales, torch.where(floaters, 0.0, scene.opacities), surfaces.sh)
+    poses = cam_from_world.to(scene.dtype)
+    floater = renderer.render(floater_scene, camera, poses).rgb[..., 0]
+    out = renderer.render(surfaces, camera, poses)
+    badness = torch.where(out.alpha > 1e-3, out.rgb[..., 0] / out.alpha.clamp_min(1e-3), torch.zeros_like(out.alpha))
+    return {"floater": floater.clamp(0.0, 1.0), "badness": badness.clamp(0.0, 1.0)}
 
 
 def _write_colmap(out_dir: Path, camera: Camera, names: list[str], poses: torch.Tensor, scene: GaussianScene, rng: np.random.Generator) -> None:
