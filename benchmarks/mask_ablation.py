@@ -7,6 +7,7 @@
     python benchmarks/mask_ablation.py refine --run RUN_DIR --set mask=none --map gt        # perfect map
     python benchmarks/mask_ablation.py refine --run RUN_DIR --set mask=none --oracle 0.2    # drop pixels the
                                                                 # generator knows are degraded (badness > 0.2)
+    python benchmarks/mask_ablation.py refine --run RUN_DIR --map-param colour_noise=0       # another map
 
 Pixel kinds of ``overlap``: *floater* (floaters contribute > 15 % of the colour), *blurred* (the
 surface's badness > 0.3), *good* (the rest). ``residual@gt`` is the mean per-pixel L1 between the
@@ -66,6 +67,21 @@ def level_scales(cfg: LaplacianRefinerConfig) -> list[float]:
     return [min(1.0, cfg.refine_scale / 2 ** (cfg.pyramid_levels - 1 - i)) for i in range(cfg.pyramid_levels)]
 
 
+@torch.no_grad()
+def reprojection_px(renderer, scene, camera, estimate: torch.Tensor, gt: torch.Tensor) -> float:
+    """Mean image displacement (px) of the surface seen at ``gt`` when it is projected with ``estimate`` instead."""
+    out = renderer.render(scene, camera, gt.float())
+    seen = out.alpha > 0.5
+    ys, xs = torch.meshgrid(torch.arange(camera.height) + 0.5, torch.arange(camera.width) + 0.5, indexing="ij")
+    z = out.depth.double()[seen]
+    u, v = xs[seen].double(), ys[seen].double()
+    in_cam = torch.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z, torch.ones_like(z)], -1)  # [n, 4]
+    moved = in_cam @ (estimate.double() @ torch.linalg.inv(gt.double())).T
+    du = moved[:, 0] / moved[:, 2] * camera.fx + camera.cx - u
+    dv = moved[:, 1] / moved[:, 2] * camera.fy + camera.cy - v
+    return float(torch.sqrt(du * du + dv * dv).mean())
+
+
 def overlap(args, dataset, degraded, renderer, queries, starts) -> None:
     refiner = LaplacianRefiner(refiner_config(args.set))
     scene = dataset.load_scene()
@@ -114,7 +130,7 @@ def refine(args, dataset, degraded, renderer, queries, starts) -> None:
             return weights / weights.sum().clamp_min(1e-12), info
 
         refiner._pixel_weights = with_oracle
-    rotations, centres = [], []
+    rotations, centres, pixels = [], [], []
     for query in queries:
         start = starts[query.name]
         for scale in level_scales(refiner.cfg) if args.oracle is not None else []:
@@ -126,11 +142,13 @@ def refine(args, dataset, degraded, renderer, queries, starts) -> None:
         gt = query.cam_from_world.double()
         rotations.append(float(rotation_error_deg(result.cam_from_world.double(), gt)))
         centres.append(float(center_error(result.cam_from_world.double(), gt)))
+        pixels.append(reprojection_px(renderer, scene, query.camera, result.cam_from_world, gt))
         kept = [round(level.get("oracle_fraction", level["mask_fraction"]), 2) for level in result.diagnostics["levels"]]
-        print(f"{query.name:16s} rot {rotations[-1]:.4f} deg  trans {centres[-1]:.4f} m  {result.diagnostics['iterations_run']} it "
+        print(f"{query.name:16s} rot {rotations[-1]:.4f} deg  trans {centres[-1]:.4f} m  reproj {pixels[-1]:.3f} px  "
+              f"{result.diagnostics['iterations_run']} it "
               f"({result.stop_reason})  kept {kept}  {time.perf_counter() - t0:.1f} s", flush=True)
     print(f"median over {len(centres)}: rot {statistics.median(rotations):.4f} deg  trans {statistics.median(centres):.4f} m  "
-          f"(mean trans {statistics.mean(centres):.4f} m)")
+          f"(mean trans {statistics.mean(centres):.4f} m)  reproj {statistics.median(pixels):.3f} px")
 
 
 def main() -> None:
@@ -142,6 +160,9 @@ def main() -> None:
     parser.add_argument("--queries", default="challenging", choices=["challenging", "all"])
     parser.add_argument("--set", action="append", default=[], help="refiner setting key=value")
     parser.add_argument("--map", default="map", choices=["map", "gt"], help="refine: against the degraded map or the ground truth")
+    parser.add_argument("--map-param", action="append", default=[],
+                        help="refine: regenerate the degraded map with this generator parameter changed (key=value); "
+                             "the other degradations keep their random draws")
     parser.add_argument("--oracle", type=float, default=None, help="refine: also drop pixels with floater share or badness above this")
     parser.add_argument("--oracle-pose", default="start", choices=["start", "gt"], help="refine: where the oracle mask is rendered")
     parser.add_argument("--dump", default="", help="overlap: write render / query / residual / badness / floater / mask panels here")
@@ -152,10 +173,16 @@ def main() -> None:
     print_machine()
     cfg = SyntheticUAVConfig(preset=args.preset, cache_dir=args.cache_dir)
     dataset = load_synthetic_uav(cfg)
-    degraded = plan_scenes(params_from_config(cfg)[1]).degraded
+    params = params_from_config(cfg)[1]
+    degraded = plan_scenes(params).degraded
     map_badness(degraded)  # checks the layout against the dataset's map
     if len(degraded.scene) != len(dataset.load_scene()):
         raise SystemExit("the regenerated map does not match the dataset's map.ply")
+    if args.map_param:
+        changes = {k: type(getattr(params, k))(v) for k, v in (item.split("=", 1) for item in args.map_param)}
+        degraded = plan_scenes(params.replace(**changes)).degraded
+        dataset._scene = degraded.scene  # the map the refiner gets
+        print("map regenerated with", changes, f"({len(degraded.scene)} Gaussians)")
     queries = [q for q in dataset.queries if args.queries == "all" or q.metadata["challenging"]]
     starts = start_poses(args, queries)
     queries = [q for q in queries if q.name in starts]
