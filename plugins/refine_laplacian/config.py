@@ -24,7 +24,17 @@ class LaplacianRefinerConfig:
     # Scale-aware translation: the translation increment is parametrised in units of the median
     # rendered depth at the initial pose, so one lr works for metres and arbitrary COLMAP units.
     translation_scale: str = "median_depth"  # median_depth | none
-    # Reliability mask, computed once at the first iteration of each pyramid level.
+    # Reliability mask, computed once at the first iteration of each pyramid level. The paper's
+    # default; on synthetic `small` it does not lower the challenging-subset median (5 queries):
+    # laplacian 0.065 deg / 0.048 m, none 0.034 deg / 0.030 m (`lsgsfw localize -m
+    # query.names='[frame_0021.jpg,frame_0030.jpg,frame_0033.jpg,frame_0036.jpg,frame_0039.jpg]'
+    # refiner.mask=laplacian,none`), although it is better on 3 of the 5 queries (the median is
+    # decided by the two it loses by ~5 cm). It drops most of the blurred ground and about half of
+    # the floater pixels, but also intact flat surfaces (mean |Laplacian| measures texture, not
+    # reconstruction quality). An oracle mask of the pixels the generator degraded does no better
+    # (0.051 m): the remaining errors are 0.05-0.1 px of reprojection along the tilt / lateral-shift
+    # ambiguity, and any change of the pixel set moves them by 1-5 cm per query; the perfect map
+    # gives 0.023 m. Details and commands: benchmarks/mask_ablation.py.
     mask: str = "laplacian"  # laplacian | none | authors_variance
     patch_size: int = 8  # pixels (at the refinement resolution) per side of a mask patch
     tau_mode: str = "quantile"  # quantile: tau is a quantile of the patch scores; absolute: a score
