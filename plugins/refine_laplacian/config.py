@@ -32,9 +32,11 @@ class LaplacianRefinerConfig:
     # decided by the two it loses by ~5 cm). It drops most of the blurred ground and about half of
     # the floater pixels, but also intact flat surfaces (mean |Laplacian| measures texture, not
     # reconstruction quality). An oracle mask of the pixels the generator degraded does no better
-    # (0.051 m): the remaining errors are 0.05-0.1 px of reprojection along the tilt / lateral-shift
+    # (0.051 m): the remaining errors are 0.03-0.1 px of reprojection along the tilt / lateral-shift
     # ambiguity, and any change of the pixel set moves them by 1-5 cm per query; the perfect map
-    # gives 0.023 m. Details and commands: benchmarks/mask_ablation.py.
+    # gives 0.023 m. In the image the mask does help: median reprojection displacement 0.070 px
+    # against 0.079 px without (better on 4 of the 5), 0.045 against 0.058 px over all 14 queries
+    # (Phase 3 alone from the Phase-2 poses). Details and commands: benchmarks/mask_ablation.py.
     mask: str = "laplacian"  # laplacian | none | authors_variance
     patch_size: int = 8  # pixels (at the refinement resolution) per side of a mask patch
     tau_mode: str = "quantile"  # quantile: tau is a quantile of the patch scores; absolute: a score
