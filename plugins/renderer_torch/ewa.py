@@ -125,9 +125,11 @@ class ProjectRows(torch.autograd.Function):
         A0, A1 = A.unbind(1)
         d_A = torch.stack([2.0 * d_xx[:, None] * A0 + d_xy[:, None] * A1, d_xy[:, None] * A0 + 2.0 * d_yy[:, None] * A1], 1)  # [M, 2, 3]
         d_T = torch.bmm(d_A, Mq.transpose(1, 2))  # [M, 2, 3]
-        d_Mq = torch.bmm(T.transpose(1, 2), d_A)  # [M, 3, 3]
-        d_scales = (d_Mq * rot).sum(1)
-        d_quats = _quat_backward(quats, d_Mq * scales[:, None, :])
+        d_scales = d_quats = None
+        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:  # skipped for pose-only gradients (the refiner)
+            d_Mq = torch.bmm(T.transpose(1, 2), d_A)  # [M, 3, 3]
+            d_scales = (d_Mq * rot).sum(1)
+            d_quats = _quat_backward(quats, d_Mq * scales[:, None, :])
         # T0 = fx r (W0 - ux W2), T1 = fy r (W1 - uy W2)
         W0, W1, W2 = rotations.unbind(1)
         dT0, dT1 = d_T.unbind(1)
@@ -147,7 +149,7 @@ class ProjectRows(torch.autograd.Function):
         d_r = d_r + x * d_ux + y * d_uy
         d_z = torch.where(in_depth, g_depths - r * r * d_r, torch.zeros_like(d_r))
         d_p = torch.stack([d_x, d_y, d_z], -1) * in_depth.to(p.dtype)[:, None]
-        d_means = torch.bmm(rotations.transpose(1, 2), d_p[:, :, None])[..., 0]
+        d_means = torch.bmm(rotations.transpose(1, 2), d_p[:, :, None])[..., 0] if ctx.needs_input_grad[0] else None
         d_W = d_W + d_p[:, :, None] * means[:, None, :]
         return d_means, d_quats, d_scales, d_opacities, d_W, d_p, None, None, None, None, None, None
 
