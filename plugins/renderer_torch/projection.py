@@ -135,8 +135,8 @@ def project(
     antialiased: bool,
 ) -> ProjectedGaussians:
     """Differentiable projection of the candidate pairs; drops those that do not touch the image."""
-    rotations = cam_from_world[:, :3, :3]  # [B, 3, 3]
-    translations = cam_from_world[:, :3, 3]  # [B, 3]
+    rotations = cam_from_world[:, :3, :3].contiguous()  # [B, 3, 3]; contiguous: much faster row gathers
+    translations = cam_from_world[:, :3, 3].contiguous()  # [B, 3]
     mean = means.index_select(0, gaussian_index)  # [M, 3]
     means2d, conics, depths, opac, cov_diag, ok = ProjectRows.apply(
         mean, quats.index_select(0, gaussian_index), scales.index_select(0, gaussian_index),

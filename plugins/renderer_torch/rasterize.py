@@ -99,7 +99,13 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     # local // nx in floating point: exact for these small integers and much faster than integer division
     row_in_box = torch.floor(local.to(torch.float64) / nx_r.to(torch.float64)).long()
     col_in_box = local - row_in_box * nx_r
-    touches = _ellipse_touches_tile(proj, pair, (tx0_r + col_in_box) * tile_size, (ty0_r + row_in_box) * tile_size, tile_size)
+    # the ellipse test only pays off for boxes over several tiles: a single-tile box that misses
+    # every pixel centre only adds a slot whose alpha is 0 everywhere
+    touches = torch.ones_like(pair, dtype=torch.bool)
+    multi = (counts > 1).index_select(0, pair).nonzero()[:, 0]
+    touches[multi] = _ellipse_touches_tile(
+        proj, pair[multi], (tx0_r[multi] + col_in_box[multi]) * tile_size, (ty0_r[multi] + row_in_box[multi]) * tile_size, tile_size
+    )
     pair, rank_r = pair[touches], rank_r[touches]
     tile = (base_r + row_in_box * tiles_x + col_in_box)[touches]
     key = tile * m + rank_r
