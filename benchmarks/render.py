@@ -124,9 +124,13 @@ def time_view(renderer: TorchRenderer, scene: GaussianScene, camera: Camera, pos
             times.append(1000 * (time.perf_counter() - start))
         return statistics.median(times)
 
+    # peak memory from the first runs (later ones reuse the memory the allocator kept), timings
+    # without the sampling thread, which would slow them down
     with PeakRSS() as mem:
-        fwd = median_ms(forward)
-        fwdbwd = median_ms(forward_backward)
+        forward()
+        forward_backward()
+    fwd = median_ms(forward)
+    fwdbwd = median_ms(forward_backward)
     return {"visible": first.num_visible, "fwd_ms": fwd, "fwdbwd_ms": fwdbwd, "peak_mb": mem.peak_mb}
 
 

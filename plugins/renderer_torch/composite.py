@@ -119,7 +119,7 @@ def _composite_backward(grad_out, basis, features, may_clamp, alpha, log_one_min
     contrib = torch.bmm(grad_out, features.transpose(1, 2)).mul_(weight)  # [T, P, K]: w (f . g)
     scan = torch.cumsum(contrib, dim=2)
     minus_suffix = scan.sub_(scan[..., -1:].clone())  # -(sum over the Gaussians behind, same pixel)
-    odds = torch.neg(log_one_minus).exp_().mul_(alpha)  # alpha / (1 - alpha)
+    odds = log_one_minus.neg_().exp_().mul_(alpha)  # alpha / (1 - alpha), in place: the block's last use of it
     # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
     # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
     d_exponent = contrib.add_(minus_suffix.mul_(odds))
