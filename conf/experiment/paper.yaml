@@ -16,6 +16,7 @@ searcher:
 refiner:
   iterations: 200
   level_split: []  # split evenly over the pyramid levels
+  rotation_pivot: camera  # R <- exp([phi]x) R about the camera centre
   lr: 0.018
   cosine_annealing: true
   early_stopping: false  # the paper runs all 200 iterations

@@ -31,6 +31,15 @@ class LaplacianRefinerConfig:
     # Scale-aware translation: the translation increment is parametrised in units of the median
     # rendered depth at the initial pose, so one lr works for metres and arbitrary COLMAP units.
     translation_scale: str = "median_depth"  # median_depth | none
+    # camera: the rotation increment turns the camera about its centre (the paper's update); scene:
+    # about the point at the median depth on the optical axis (with translation_scale=none: at depth
+    # 1). The last centimetres lie along the tilt / lateral-shift ambiguity (rotation error x depth
+    # ~ translation error), which the scene pivot makes one parameter instead of two that must
+    # cancel. Re-refining the 14 Phase-2 poses of a default run (benchmarks/bench_phase3_from_run.py
+    # RUN --variant '' --variant rotation_pivot=scene): 92.9 % against 85.7 % at (0.1 deg, 0.2 m),
+    # challenging subset 0.064 deg / 0.046 m against 0.078 deg / 0.070 m, 13.3 s against 14.6 s per
+    # query, but the all-query median slightly worse (0.041 deg / 0.033 m against 0.038 / 0.029).
+    rotation_pivot: str = "scene"
     # Reliability mask, computed once at the first iteration of each pyramid level. The paper's
     # default; on synthetic `small` it does not lower the challenging-subset median (5 queries):
     # laplacian 0.065 deg / 0.048 m, none 0.034 deg / 0.030 m (`lsgsfw localize -m

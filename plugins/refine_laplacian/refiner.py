@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from lsgsfw.geometry import apply_increment
+from lsgsfw.geometry import apply_increment, make_pose, so3_exp
 from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.plugin.schema import to_schema
 from lsgsfw.interfaces import Refiner, Renderer
@@ -65,6 +65,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.mask must be one of {', '.join(MASKS)}, got {self.cfg.mask!r}")
         if self.cfg.translation_scale not in ("median_depth", "none"):
             raise ValueError(f"refiner.translation_scale must be 'median_depth' or 'none', got {self.cfg.translation_scale!r}")
+        if self.cfg.rotation_pivot not in ("camera", "scene"):
+            raise ValueError(f"refiner.rotation_pivot must be 'camera' or 'scene', got {self.cfg.rotation_pivot!r}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
             raise ValueError(f"refiner.early_stopping_levels must be 'last' or 'all', got {self.cfg.early_stopping_levels!r}")
         if self.cfg.iterations < 1 or self.cfg.pyramid_levels < 1:
@@ -153,6 +155,13 @@ class LaplacianRefiner(Refiner):
         loop_seconds = 0.0
 
         def current_pose() -> torch.Tensor:
+            if cfg.rotation_pivot == "scene":
+                # rotate about the point at the median depth on the optical axis: moving along the
+                # tilt / lateral-shift ambiguity is then one parameter, not two that must cancel
+                rotation = so3_exp(increment[3:])
+                pivot = torch.tensor([0.0, 0.0, depth_scale], dtype=torch.float64)
+                translation = pivot - rotation @ pivot + increment[:3] * depth_scale
+                return make_pose(rotation, translation) @ init  # [4, 4] float64
             step = torch.cat([increment[:3] * depth_scale, increment[3:]])
             return apply_increment(step, init)  # [4, 4] float64
 

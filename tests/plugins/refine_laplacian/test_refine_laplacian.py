@@ -41,7 +41,7 @@ def test_registered_and_built_from_a_dictconfig():
     assert isinstance(refiner, LaplacianRefiner) and refiner.cfg.iterations == 7
 
 
-@pytest.mark.parametrize("field,value", [("mask", "sobel"), ("translation_scale", "metres"), ("iterations", 0)])
+@pytest.mark.parametrize("field,value", [("mask", "sobel"), ("translation_scale", "metres"), ("iterations", 0), ("rotation_pivot", "world")])
 def test_bad_settings_are_clear_errors(field, value):
     with pytest.raises(ValueError, match=field):
         LaplacianRefiner(LaplacianRefinerConfig(**{field: value}))
@@ -55,6 +55,17 @@ def test_history_starts_at_the_initial_pose_and_matches_the_losses():
     best = result.diagnostics["best_iteration"]
     assert result.best_loss == float(result.loss_history.min()) == float(result.loss_history[best])
     assert torch.allclose(result.cam_from_world, result.pose_history[best])
+
+
+@pytest.mark.parametrize("pivot", ["camera", "scene"])
+def test_both_rotation_pivots_converge_from_the_first_pose(pivot):
+    case = plane_refine_case()
+    cfg = LaplacianRefinerConfig(iterations=80, rotation_pivot=pivot, early_stopping=False)
+    result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert torch.allclose(result.pose_history[0], case.init_cam_from_world)  # a zero increment is the start
+    gt = case.gt_cam_from_world
+    assert float(rotation_error_deg(result.cam_from_world, gt)) < 0.2 * float(rotation_error_deg(case.init_cam_from_world, gt))
+    assert float(center_error(result.cam_from_world, gt)) < 0.2 * float(center_error(case.init_cam_from_world, gt))
 
 
 def test_one_render_per_iteration_plus_one_per_level():
