@@ -97,19 +97,18 @@ def cull(
     gain_x = intr.fx * math.sqrt(1.0 + max(lx_max, -lx_min) ** 2)
     gain_y = intr.fy * math.sqrt(1.0 + max(ly_max, -ly_min) ** 2)
     pose_idx, gauss_idx = [], []
+    slack = EXTENT_MAX_SIGMA * math.sqrt(eps2d) + 1.0
+    half_w, half_h = 0.5 * intr.width, 0.5 * intr.height
     for start in range(0, means.shape[0], chunk):
-        m = means[start : start + chunk]
-        p = torch.einsum("bij,nj->bni", R, m) + t[:, None, :]  # [B, n, 3]
-        z = p[..., 2]
+        m_t = means[start : start + chunk].t()  # [3, n]
+        # camera coordinates as three [B, n] products (contiguous, unlike the columns of [B, n, 3])
+        x, y, z = (torch.addmm(t[:, i : i + 1], R[:, i], m_t) for i in range(3))
         ok = (z > near) & (z < far) & (opacities[start : start + chunk] >= ALPHA_MIN)[None]
-        zs = torch.where(ok, z, torch.ones_like(z))
-        max_scale = scales[start : start + chunk].amax(-1)[None]  # [1, n]
-        slack = EXTENT_MAX_SIGMA * math.sqrt(eps2d) + 1.0
-        rx = EXTENT_MAX_SIGMA * gain_x * max_scale / zs + slack
-        ry = EXTENT_MAX_SIGMA * gain_y * max_scale / zs + slack
-        u = intr.fx * p[..., 0] / zs + intr.cx
-        v = intr.fy * p[..., 1] / zs + intr.cy
-        ok &= (u + rx > 0) & (u - rx < intr.width) & (v + ry > 0) & (v - ry < intr.height)
+        reach = EXTENT_MAX_SIGMA * scales[start : start + chunk].amax(-1)[None]  # [1, n]
+        # |u - W/2| < W/2 + r with u = fx x / z + cx and r = gain reach / z + slack, times z > 0
+        # (no division): |fx x + (cx - W/2) z| < (W/2 + slack) z + gain reach
+        ok &= x.mul_(intr.fx).add_(z, alpha=intr.cx - half_w).abs_() < z * (half_w + slack) + gain_x * reach
+        ok &= y.mul_(intr.fy).add_(z, alpha=intr.cy - half_h).abs_() < z * (half_h + slack) + gain_y * reach
         b, n = ok.nonzero(as_tuple=True)
         pose_idx.append(b)
         gauss_idx.append(n + start)
