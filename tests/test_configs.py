@@ -66,3 +66,12 @@ def test_an_unknown_option_lists_the_available_ones():
     with pytest.raises(ConfigCompositionException) as info:
         compose("config", overrides=["refiner=does_not_exist"])
     assert "laplacian" in str(info.value)
+
+
+@pytest.mark.parametrize("experiment", _options("experiment"))
+def test_every_experiment_preset_builds_its_stages(experiment):
+    """Settings that compose but contradict each other (e.g. a level split for another pyramid) fail at build."""
+    from lsgsfw.pipeline import build_stages
+
+    stages = build_stages(compose("config", overrides=[f"experiment={experiment}"]))
+    assert stages.renderer is not None and stages.retriever is not None

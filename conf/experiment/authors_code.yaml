@@ -9,6 +9,9 @@ retriever:
 searcher:
   variant: authors
 refiner:
+  iterations: 200
+  level_split: []  # split evenly over the pyramid levels
+  rotation_pivot: camera
   lr: 0.0018
   mask: authors_variance
   early_stopping: true
