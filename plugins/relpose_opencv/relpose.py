@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from typing import Any
 
 import cv2
@@ -12,7 +13,7 @@ from lsgsfw.interfaces import RelPose
 from lsgsfw.types import Camera, RelPoseEstimate
 
 from .center import apply_homography, local_affine_transfer, rotation_homography
-from .features import detect_sift, ratio_test_matches, to_gray_uint8
+from .features import Features, detect_sift, ratio_test_matches, to_gray_uint8
 from .two_view import Matches, select_model
 
 
@@ -40,6 +41,16 @@ class OpenCVRelPose(RelPose):
         from .config import OpenCVRelPoseConfig
 
         self.cfg = cfg if cfg is not None else OpenCVRelPoseConfig()
+        self._query_features: tuple[bytes, Features] | None = None  # the last query's, keyed by its pixels
+
+    def _features_of_query(self, gray: np.ndarray) -> Features:
+        """SIFT of the query, computed once for all the candidates it is compared with."""
+        cfg = self.cfg
+        key = hashlib.blake2b(gray.tobytes(), digest_size=16).digest() + repr(
+            (gray.shape, cfg.max_keypoints, cfg.contrast_threshold, cfg.max_image_size)).encode()
+        if self._query_features is None or self._query_features[0] != key:
+            self._query_features = (key, detect_sift(gray, cfg.max_keypoints, cfg.contrast_threshold, cfg.max_image_size))
+        return self._query_features[1]
 
     def estimate(self, query: torch.Tensor, query_camera: Camera, reference: torch.Tensor, reference_camera: Camera) -> RelPoseEstimate:
         cfg = self.cfg
@@ -49,7 +60,7 @@ class OpenCVRelPose(RelPose):
         query_pixel = image_center(query_camera)
         diagnostics: dict[str, Any] = {"method": "opencv"}
 
-        query_features = detect_sift(to_gray_uint8(query), cfg.max_keypoints, cfg.contrast_threshold, cfg.max_image_size)
+        query_features = self._features_of_query(to_gray_uint8(query))
         ref_features = detect_sift(to_gray_uint8(reference), cfg.max_keypoints, cfg.contrast_threshold, cfg.max_image_size)
         diagnostics.update(num_keypoints_query=len(query_features), num_keypoints_ref=len(ref_features))
         matches = ratio_test_matches(ref_features, query_features, cfg.ratio)  # [M, 2] (ref, query)

@@ -92,6 +92,23 @@ def test_non_finite_pixels_do_not_crash():
     assert estimate.confidence == 0.0
 
 
+def test_query_features_are_computed_once_per_query(monkeypatch):
+    import lsgsfw_plugins.relpose_opencv.relpose as module
+
+    calls = []
+    real = module.detect_sift
+    monkeypatch.setattr(module, "detect_sift", lambda gray, *args: calls.append(gray.sum()) or real(gray, *args))
+    camera = tiny_camera(64, 48)
+    g = torch.Generator().manual_seed(0)
+    query, ref_a, ref_b = (torch.rand(48, 64, 3, generator=g) for _ in range(3))
+    relpose = OpenCVRelPose(OpenCVRelPoseConfig())
+    relpose.estimate(query, camera, ref_a, camera)
+    relpose.estimate(query.clone(), camera, ref_b, camera)  # same pixels: the query's SIFT is reused
+    assert len(calls) == 3
+    relpose.estimate(ref_a, camera, ref_b, camera)  # another query: computed again
+    assert len(calls) == 5
+
+
 def test_registered_as_relpose_opencv_with_its_schema():
     system = create_plugin_system(store_in_hydra=False)
     entry = system.registry.get("relpose", "opencv")
