@@ -30,7 +30,7 @@ import time
 import torch
 
 from lsgsfw.geometry import apply_increment, look_at, pose_from_qvec_tvec
-from lsgsfw.runtime import configure_process
+from lsgsfw.runtime import configure_process, release_free_memory
 from lsgsfw.types import Camera, GaussianScene
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 
@@ -126,6 +126,7 @@ def time_view(renderer: TorchRenderer, scene: GaussianScene, camera: Camera, pos
 
     # peak memory from the first runs (later ones reuse the memory the allocator kept), timings
     # without the sampling thread, which would slow them down
+    release_free_memory()  # the kept free memory of earlier configurations would hide this one's peak
     with PeakRSS() as mem:
         forward()
         forward_backward()

@@ -40,6 +40,15 @@ def keep_freed_memory() -> bool:
     return ok
 
 
+def release_free_memory() -> bool:
+    """Hand the C library's free memory back to the kernel now (``malloc_trim``), e.g. before a
+    peak-memory measurement; False where the C library is not glibc."""
+    try:
+        return bool(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0))
+    except (OSError, AttributeError):
+        return False
+
+
 def configure_process(num_threads: int, allocator: str = "keep") -> None:
     """Apply ``pipeline.num_threads`` (0: torch's default) and ``pipeline.allocator`` (keep | default)."""
     if allocator not in ("keep", "default"):
