@@ -141,12 +141,11 @@ class CompositeBlocks(torch.autograd.Function):
     Inputs: ``slots [S, 6 + F]`` = (mean x, mean y, conic a, b, c, log opacity, features) of all
     slots, block after block, block ``b`` holding ``T_b x K_b`` slots in tile-major order;
     ``centres [S, 2]``: the pixel centre of each slot's tile (no gradient); ``basis [P, 6]``;
-    ``may_clamp [S]`` bool: slots whose opacity is at least 0.99 (only they can reach the alpha
-    clamp); ``shapes``: the ``(T_b, K_b)``. Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
+    ``shapes``: the ``(T_b, K_b)``. Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
     """
 
     @staticmethod
-    def forward(ctx, slots, centres, basis, may_clamp, shapes):
+    def forward(ctx, slots, centres, basis, shapes):
         means_local = slots[:, 0:2] - centres
         coef = exponent_coefficients(means_local, slots[:, 2:5], slots[:, 5])  # [S, 6]
         features = slots[:, 6:]
@@ -163,7 +162,8 @@ class CompositeBlocks(torch.autograd.Function):
             del for_backward
             start = end
         if keep:
-            ctx.save_for_backward(slots, means_local, coef, basis, may_clamp)
+            # only slots with opacity >= 0.99 can reach the alpha clamp (the exponent peaks at log o)
+            ctx.save_for_backward(slots, means_local, coef, basis, slots[:, 5] >= LOG_ALPHA_MAX)
         ctx.blocks = saved
         ctx.shapes = shapes
         return torch.cat(outs) if outs else slots.new_zeros(0, basis.shape[0], features.shape[1])
@@ -186,4 +186,4 @@ class CompositeBlocks(torch.autograd.Function):
             start, tile_start = end, tile_start + T
         ctx.blocks = None
         grad_slots[:, :6] = exponent_coefficients_backward(means_local, slots[:, 2:5], coef, grad_coef)
-        return grad_slots, None, None, None, None
+        return grad_slots, None, None, None

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .composite import LOG_ALPHA_MAX, CompositeBlocks, tile_basis
+from .composite import CompositeBlocks, tile_basis
 from .projection import ProjectedGaussians
 
 PADDING_RATIO = 0.7  # a block's tiles hold at least this fraction of its largest tile's Gaussians
@@ -184,8 +184,7 @@ def rasterize(
     acc = torch.zeros(num_tiles, P, 5, dtype=dtype, device=device)
     if shapes:
         g = table.index_select(0, pair)  # [S, 11], one gather for all blocks
-        may_clamp = g[:, 5].detach() >= LOG_ALPHA_MAX  # [S]
-        out = CompositeBlocks.apply(g, centres[slot_tile], basis, may_clamp, shapes)  # [nonempty, P, 5]
+        out = CompositeBlocks.apply(g, centres[slot_tile], basis, shapes)  # [nonempty, P, 5]
         acc = acc.index_copy(0, tile_order[:nonempty], out)
     img = acc.reshape(num_poses, tiles_y, tiles_x, tile_size, tile_size, 5)
     img = img.permute(0, 1, 3, 2, 4, 5).reshape(num_poses, tiles_y * tile_size, tiles_x * tile_size, 5)
