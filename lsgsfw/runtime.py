@@ -23,18 +23,26 @@ MMAP_THRESHOLD_MAX = 32 * 2**20  # glibc's ceiling for M_MMAP_THRESHOLD on 64-bi
 KEPT_BYTES = 2**30  # free memory at the top of the heap that is kept instead of returned
 
 
+def _glibc() -> ctypes.CDLL | None:
+    """The C library when it is glibc (it has ``mallopt`` and ``malloc_trim``), else None."""
+    if platform.system() != "Linux":
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt, libc.malloc_trim  # noqa: B018 - both must exist
+    except (OSError, AttributeError):
+        return None
+    return libc
+
+
 def keep_freed_memory() -> bool:
     """Make glibc keep freed memory for reuse: blocks up to 32 MB come from the heap, and up to
     1 GB of free heap stays mapped. Process-wide; returns False (and changes nothing) where the
     C library is not glibc."""
-    if platform.system() != "Linux":
+    libc = _glibc()
+    if libc is None:
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    ok = mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX) == 1 and mallopt(M_TRIM_THRESHOLD, KEPT_BYTES) == 1
+    ok = libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX) == 1 and libc.mallopt(M_TRIM_THRESHOLD, KEPT_BYTES) == 1
     if not ok:
         log.warning("mallopt refused the allocator settings; rendering keeps the C library defaults")
     return ok
@@ -43,10 +51,8 @@ def keep_freed_memory() -> bool:
 def release_free_memory() -> bool:
     """Hand the C library's free memory back to the kernel now (``malloc_trim``), e.g. before a
     peak-memory measurement; False where the C library is not glibc."""
-    try:
-        return bool(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim(0))
-    except (OSError, AttributeError):
-        return False
+    libc = _glibc()
+    return libc is not None and bool(libc.malloc_trim(0))
 
 
 def configure_process(num_threads: int, allocator: str = "keep") -> None:

@@ -80,7 +80,8 @@ class LaplacianRefiner(Refiner):
 
     # ------------------------------------------------------------------ setup
     def _levels(self, query: torch.Tensor, camera: Camera) -> list[Level]:
-        """Coarse to fine; each coarser level halves the resolution; iterations split evenly (rest to the finest)."""
+        """Coarse to fine; each coarser level halves the resolution; iterations by ``level_split`` (even
+        when empty), the rounding remainder to the finest."""
         count = self.cfg.pyramid_levels
         weights = list(self.cfg.level_split) or [1.0] * count
         coarse = [int(self.cfg.iterations * w / sum(weights)) for w in weights[:-1]]
