@@ -28,20 +28,17 @@ from omegaconf import OmegaConf
 
 from lsgsfw.config import EvalConfig
 from lsgsfw.data import load_dataset
-from lsgsfw.eval.records import load_records
-from lsgsfw.geometry import center_error, pose_from_qvec_tvec, rotation_error_deg
+from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.plugin import get_plugin_system
 from lsgsfw.runtime import configure_process
 
+sys.path.insert(0, str(Path(__file__).parent))
+from phase23_cases import phase2_poses, refiner_overrides  # noqa: E402
 
-def parse_variant(text: str) -> dict[str, str]:
-    overrides = {}
-    for item in filter(None, (part.strip() for part in re.split(r",(?![^\[]*\])", text))):  # not inside [...]
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--variant items are key=value, got {item!r}")
-        overrides[key.strip()] = value.strip()
-    return overrides
+
+def parse_variant(text: str) -> dict:
+    """'a=1,b=[3,4]' -> {'a': 1, 'b': [3, 4]} (commas inside [...] belong to the value)."""
+    return refiner_overrides([part for part in re.split(r",(?![^\[]*\])", text) if part.strip()])
 
 
 def main(argv: list[str]) -> int:
@@ -62,21 +59,18 @@ def main(argv: list[str]) -> int:
     registry = get_plugin_system().registry
     renderer = registry.create("renderer", cfg.renderer)
     views = {view.name: view for view in dataset.queries}
-    records = [r for r in load_records(args.run_dir / "results.jsonl") if "2" in r["phases"] and r["name"] in views]
+    starts = {name: pose for name, pose in phase2_poses(args.run_dir).items() if name in views}
     if args.limit:
-        records = records[: args.limit]
-    # eval settings do not change results and are not in run_config.yaml
+        starts = dict(list(starts.items())[: args.limit])
     thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
-    print(f"{len(records)} queries with a Phase-2 pose from {args.run_dir}")
+    print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}")
 
     for variant in variants:
-        overrides = {key: _yaml_value(value) for key, value in parse_variant(variant).items()}
-        refiner_cfg = OmegaConf.merge(cfg.refiner, OmegaConf.create(overrides))
+        refiner_cfg = OmegaConf.merge(cfg.refiner, OmegaConf.create(parse_variant(variant)))
         refiner = registry.create("refiner", refiner_cfg)
         rows = []
-        for record in records:
-            view = views[record["name"]]
-            start = pose_from_qvec_tvec(record["phases"]["2"]["qvec"], record["phases"]["2"]["tvec"])
+        for name, start in starts.items():
+            view = views[name]
             t0 = time.perf_counter()
             result = refiner.refine(view.load_image(), view.camera, start, scene, renderer)
             seconds = time.perf_counter() - t0
@@ -94,14 +88,6 @@ def main(argv: list[str]) -> int:
             print(f"  {subset:11s} n={len(chosen):2d} {recall} | median rot {med('rot'):.4f} deg, centre {med('ctr'):.4f} | "
                   f"{med('its'):.0f} it | {med('s'):.2f} s/query")
     return 0
-
-
-def _yaml_value(text: str):
-    """'3' -> 3, 'true' -> True, 'none' -> 'none' (as Hydra's command line would read it)."""
-    import yaml
-
-    value = yaml.safe_load(text)
-    return text if value is None else value
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from phase23_cases import make_world, print_machine  # noqa: E402
+from phase23_cases import make_world, print_machine, refiner_overrides  # noqa: E402
 
 from lsgsfw.geometry import camera_center, center_error, pose_from_rotation_center, rotation_error_deg, so3_exp  # noqa: E402
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig  # noqa: E402
@@ -64,11 +64,7 @@ def main() -> None:
     if args.only_challenging:
         world.queries = [q for q in world.queries if q.challenging][: args.count]
     print("world:", world.description, f"({len(world.queries)} queries)")
-    extra = {}
-    for item in args.set:
-        key, value = item.split("=", 1)
-        field_type = type(getattr(LaplacianRefinerConfig(), key))
-        extra[key] = value.lower() == "true" if field_type is bool else field_type(value)
+    extra = refiner_overrides(args.set)
     names = args.configs.split(",")
     rng = np.random.default_rng(2)
     starts = []

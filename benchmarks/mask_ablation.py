@@ -28,13 +28,12 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from phase23_cases import print_machine  # noqa: E402
+from phase23_cases import phase2_poses, print_machine, refiner_overrides  # noqa: E402
 
 from lsgsfw.config import SyntheticUAVConfig  # noqa: E402
 from lsgsfw.data.synthetic_uav import load_synthetic_uav, params_from_config  # noqa: E402
 from lsgsfw.data.synthetic_uav.generate import map_badness, plan_scenes, render_degradation  # noqa: E402
-from lsgsfw.eval.records import load_records  # noqa: E402
-from lsgsfw.geometry import center_error, pose_from_qvec_tvec, rotation_error_deg  # noqa: E402
+from lsgsfw.geometry import center_error, rotation_error_deg  # noqa: E402
 from lsgsfw.imaging import scale_image_and_camera  # noqa: E402
 from lsgsfw.io.ply import read_ply  # noqa: E402
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig  # noqa: E402
@@ -44,22 +43,11 @@ from lsgsfw_plugins.renderer_torch import TorchRenderer  # noqa: E402
 FLOATER_SHARE, BLURRED_BADNESS = 0.15, 0.3
 
 
-def refiner_config(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, value = item.split("=", 1)
-        kind = type(getattr(LaplacianRefinerConfig(), key))
-        out[key] = value.lower() == "true" if kind is bool else kind(value)
-    return out
-
-
 def start_poses(args, queries) -> dict[str, torch.Tensor]:
     """Phase-2 poses of ``--run`` (or the ground truth without one), ``[4, 4]`` float64 per query name."""
     if not args.run:
         return {q.name: q.cam_from_world.double() for q in queries}
-    records = {r["name"]: r for r in load_records(Path(args.run) / "results.jsonl")}
-    return {n: pose_from_qvec_tvec(torch.tensor(r["phases"]["2"]["qvec"]), torch.tensor(r["phases"]["2"]["tvec"]))
-            for n, r in records.items() if "2" in r["phases"]}
+    return phase2_poses(args.run)
 
 
 def level_scales(cfg: LaplacianRefinerConfig) -> list[float]:
@@ -82,7 +70,7 @@ def reprojection_px(renderer, scene, camera, estimate: torch.Tensor, gt: torch.T
 
 
 def overlap(args, dataset, degraded, renderer, queries, starts) -> None:
-    refiner = LaplacianRefiner(refiner_config(args.set))
+    refiner = LaplacianRefiner(refiner_overrides(args.set))
     scene = dataset.load_scene()
     print("query            size     kind: image share / kept by the mask / residual@gt")
     for query in queries:
@@ -115,7 +103,7 @@ def overlap(args, dataset, degraded, renderer, queries, starts) -> None:
 
 
 def refine(args, dataset, degraded, renderer, queries, starts) -> None:
-    refiner = LaplacianRefiner(refiner_config(args.set))
+    refiner = LaplacianRefiner(refiner_overrides(args.set))
     map_scene = dataset.load_scene()
     scene = read_ply(dataset.metadata["synthetic_uav"]["gt_map_path"]) if args.map == "gt" else map_scene
     oracle: dict[tuple[int, int], torch.Tensor] = {}

@@ -27,6 +27,31 @@ from lsgsfw.testing import MockRenderer
 from lsgsfw.types import Camera, GaussianScene, SearchProblem
 
 
+def refiner_overrides(items: list[str]) -> dict[str, Any]:
+    """``key=value`` refiner settings, values read as YAML like Hydra's command line (3, 0.5, true, [3,4])."""
+    import yaml
+
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"refiner settings are key=value, got {item!r}")
+        parsed = yaml.safe_load(value.strip())
+        overrides[key.strip()] = value.strip() if parsed is None else parsed
+    return overrides
+
+
+def phase2_poses(run_dir: str | os.PathLike) -> dict[str, torch.Tensor]:
+    """The Phase-2 ``cam_from_world`` ``[4, 4]`` float64 of every query of a run directory that has one."""
+    from pathlib import Path
+
+    from lsgsfw.eval.records import load_records
+    from lsgsfw.geometry import pose_from_qvec_tvec
+
+    return {r["name"]: pose_from_qvec_tvec(r["phases"]["2"]["qvec"], r["phases"]["2"]["tvec"])
+            for r in load_records(Path(run_dir) / "results.jsonl") if "2" in r["phases"]}
+
+
 def print_machine() -> None:
     print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"torch {torch.__version__}, threads {torch.get_num_threads()}, load {os.getloadavg()[0]:.2f}")
