@@ -37,38 +37,64 @@ class TileIntersections:
     tiles_y: int
 
 
-@torch.no_grad()
-def _ellipse_touches_tile(
-    proj: ProjectedGaussians, pair: torch.Tensor, x0: torch.Tensor, y0: torch.Tensor, tile_size: int
-) -> torch.Tensor:
-    """``[R]`` bool: does the alpha >= 1/255 ellipse of Gaussian ``pair`` reach a pixel centre of the tile at (x0, y0)?
+def argsort_distinct(keys: torch.Tensor) -> torch.Tensor:
+    """``[n]`` long permutation that sorts the distinct integer ``keys`` ``[n]`` ascending.
 
-    The minimum of ``sigma = d^T conic d / 2`` over the rectangle of the tile's pixel centres is 0
-    when the mean is inside, else it lies on one of the four edges, where sigma is a 1D quadratic
-    minimised in closed form. Conservative by a small slack (float rounding).
+    On CPU through numpy, whose vectorized quicksort is about 5x faster than ``torch.argsort``
+    for the 10^4-10^6 keys of a render; the keys are distinct, so every sort gives the same order.
     """
-    table = torch.cat([proj.means2d.detach(), proj.conics.detach(), torch.log(255.0 * proj.opacities.detach())[:, None]], -1)
-    mx, my, a, b, c, limit = table.index_select(0, pair).unbind(-1)  # sigma <= limit where alpha >= 1/255
-    lo_x = x0.to(mx.dtype) + 0.5 - mx  # pixel-centre rectangle relative to the mean
-    lo_y = y0.to(mx.dtype) + 0.5 - my
-    hi_x = lo_x + (tile_size - 1)
-    hi_y = lo_y + (tile_size - 1)
+    if keys.device.type == "cpu":
+        return torch.from_numpy(np.argsort(keys.numpy()))
+    return torch.argsort(keys)
 
-    def sigma(dx, dy):
-        return 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy
 
-    best = torch.full_like(mx, float("inf"))
-    for dx in (lo_x, hi_x):  # vertical edges: minimise over dy
-        best = torch.minimum(best, sigma(dx, torch.maximum(torch.minimum(-b * dx / c, hi_y), lo_y)))
-    for dy in (lo_y, hi_y):  # horizontal edges: minimise over dx
-        best = torch.minimum(best, sigma(torch.maximum(torch.minimum(-b * dy / a, hi_x), lo_x), dy))
-    inside = (lo_x <= 0) & (hi_x >= 0) & (lo_y <= 0) & (hi_y >= 0)
-    return inside | (best <= limit * (1 + 1e-5) + 1e-5)
+def depth_order(depths: torch.Tensor) -> torch.Tensor:
+    """``[M]`` the stable ascending order of the positive ``depths`` ``[M]`` (ties keep index order)."""
+    m = depths.shape[0]
+    if depths.dtype == torch.float32 and m < 2**32:
+        # the bit patterns of positive floats order like their values; the index breaks ties
+        bits = depths.view(torch.int32).to(torch.int64)
+        return argsort_distinct(bits.bitwise_left_shift_(32).add_(torch.arange(m, device=depths.device)))
+    return torch.argsort(depths, stable=True)
+
+
+def _nearest_in_interval(lo: torch.Tensor, length: int) -> torch.Tensor:
+    """The point of ``[lo, lo + length]`` nearest to 0."""
+    return lo - lo.clamp(-length, 0)
+
+
+@torch.no_grad()
+def _ellipse_touches_tile(rows: torch.Tensor, x0: torch.Tensor, y0: torch.Tensor, tile_size: int) -> torch.Tensor:
+    """``[R]`` bool: does the alpha >= 1/255 ellipse reach a pixel centre of the tile at pixel ``(x0, y0)``?
+
+    ``rows [R, 8]``: (mean x, mean y, a/2, b, c/2, -b/c, -b/a, limit) per pair, where the ellipse
+    is ``sigma = d^T conic d / 2 <= limit``. The minimum of the convex ``sigma`` over the rectangle
+    of pixel centres lies on an edge that faces the mean (on none when the mean is inside), so one
+    vertical segment (at the nearest x of the rectangle, the mean's own x when it is inside in x)
+    and one horizontal segment are searched, each by its closed-form 1D minimum. Conservative by
+    a small slack (float rounding).
+    """
+    mx, my, ha, b, hc, slope_y, slope_x, limit = rows.unbind(-1)
+    span = tile_size - 1
+    lo_x = x0 + 0.5 - mx  # pixel-centre rectangle relative to the mean
+    lo_y = y0 + 0.5 - my
+    dx = _nearest_in_interval(lo_x, span)  # vertical segment x = dx, dy free in the rectangle
+    dy = torch.clamp(slope_y * dx, lo_y, lo_y + span)
+    best = dx * (ha * dx + b * dy) + hc * dy * dy
+    dy = _nearest_in_interval(lo_y, span)  # horizontal segment
+    dx = torch.clamp(slope_x * dy, lo_x, lo_x + span)
+    best = torch.minimum(best, dx * (ha * dx + b * dy) + hc * dy * dy)
+    return best <= limit * (1 + 1e-5) + 1e-5
 
 
 @torch.no_grad()
 def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int) -> TileIntersections:
-    """Duplicate each projected Gaussian per touched tile and sort by (pose, tile, depth)."""
+    """Duplicate each projected Gaussian per touched tile and sort by (pose, tile, depth).
+
+    The Gaussians are first put in depth order, so that a pair's key is ``tile * M + rank`` with
+    the rank its row in that order; boxes of one tile need no ellipse test (a slot whose alpha is
+    0 everywhere costs less than the test), the others are expanded per tile and tested.
+    """
     tiles_x = (width + tile_size - 1) // tile_size
     tiles_y = (height + tile_size - 1) // tile_size
     device = proj.depths.device
@@ -76,43 +102,47 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     if m == 0:
         empty = torch.zeros(0, dtype=torch.long, device=device)
         return TileIntersections(empty, empty, tiles_x, tiles_y)
-    mean = proj.means2d.detach()
-    ext = proj.extents
+    by_depth = depth_order(proj.depths.detach())  # [M]: Gaussian of each rank
+    mean = proj.means2d.detach().index_select(0, by_depth)
+    ext = proj.extents.index_select(0, by_depth)
     # inclusive pixel ranges whose centres (i + 0.5) lie in [mean - ext, mean + ext] (+1 px slack)
     x0 = torch.floor(mean[:, 0] - ext[:, 0] - 0.5).long().clamp(0, width - 1)
     x1 = torch.ceil(mean[:, 0] + ext[:, 0] - 0.5).long().clamp(0, width - 1)
     y0 = torch.floor(mean[:, 1] - ext[:, 1] - 0.5).long().clamp(0, height - 1)
     y1 = torch.ceil(mean[:, 1] + ext[:, 1] - 0.5).long().clamp(0, height - 1)
-    tx0, tx1 = x0 // tile_size, x1 // tile_size
-    ty0, ty1 = y0 // tile_size, y1 // tile_size
-    nx = tx1 - tx0 + 1
-    ny = ty1 - ty0 + 1
-    counts = nx * ny  # [M]
-    depth_rank = torch.empty(m, dtype=torch.long, device=device)
-    depth_rank[torch.argsort(proj.depths.detach(), stable=True)] = torch.arange(m, device=device)
-    first = torch.cumsum(counts, 0) - counts
-    base_tile = proj.pose_index * (tiles_x * tiles_y) + ty0 * tiles_x + tx0  # first tile of each box
-    per_pair = torch.stack([first, nx, base_tile, depth_rank, tx0, ty0], -1)  # [M, 6], gathered once per row
-    pair = torch.repeat_interleave(torch.arange(m, device=device), counts)  # [R]
-    first_r, nx_r, base_r, rank_r, tx0_r, ty0_r = per_pair.index_select(0, pair).unbind(-1)
-    local = torch.arange(pair.shape[0], device=device) - first_r  # index inside the box, row-major
-    # local // nx in floating point: exact for these small integers and much faster than integer division
-    row_in_box = torch.floor(local.to(torch.float64) / nx_r.to(torch.float64)).long()
-    col_in_box = local - row_in_box * nx_r
-    # the ellipse test only pays off for boxes over several tiles: a single-tile box that misses
-    # every pixel centre only adds a slot whose alpha is 0 everywhere
-    touches = torch.ones_like(pair, dtype=torch.bool)
-    multi = (counts > 1).index_select(0, pair).nonzero()[:, 0]
-    touches[multi] = _ellipse_touches_tile(
-        proj, pair[multi], (tx0_r[multi] + col_in_box[multi]) * tile_size, (ty0_r[multi] + row_in_box[multi]) * tile_size, tile_size
-    )
-    pair, rank_r = pair[touches], rank_r[touches]
-    tile = (base_r + row_in_box * tiles_x + col_in_box)[touches]
-    key = tile * m + rank_r
+    tx0, ty0 = x0 // tile_size, y0 // tile_size
+    nx = x1 // tile_size - tx0 + 1
+    counts = nx * (y1 // tile_size - ty0 + 1)  # [M] tiles per box
+    base_tile = proj.pose_index.index_select(0, by_depth) * (tiles_x * tiles_y) + ty0 * tiles_x + tx0
+    single = counts == 1
+    rank_single = single.nonzero()[:, 0]
+    rank_multi = (~single).nonzero()[:, 0]
+    keys = [base_tile[rank_single] * m + rank_single]
+    if len(rank_multi):
+        conics = proj.conics.detach().index_select(0, by_depth[rank_multi])
+        a, b, c = conics.unbind(-1)
+        limit = torch.log(255.0 * proj.opacities.detach().index_select(0, by_depth[rank_multi]))  # sigma <= limit: alpha >= 1/255
+        box_counts = counts[rank_multi]
+        first = torch.cumsum(box_counts, 0) - box_counts
+        ints = torch.stack([rank_multi, first, nx[rank_multi], base_tile[rank_multi], tx0[rank_multi], ty0[rank_multi]], -1)
+        floats = torch.stack([mean[rank_multi, 0], mean[rank_multi, 1], 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit], -1)
+        rank_r, first_r, nx_r, base_r, tx0_r, ty0_r = torch.repeat_interleave(ints, box_counts, dim=0).unbind(-1)
+        rows = torch.repeat_interleave(floats, box_counts, dim=0)  # [R, 8]
+        local = torch.arange(rows.shape[0], device=device) - first_r  # index inside the box, row-major
+        # local // nx in floating point: exact for these small integers and much faster than integer division
+        row_in_box = torch.floor(local.to(torch.float64) / nx_r.to(torch.float64)).long()
+        col_in_box = local - row_in_box * nx_r
+        touches = _ellipse_touches_tile(
+            rows, ((tx0_r + col_in_box) * tile_size).to(rows.dtype), ((ty0_r + row_in_box) * tile_size).to(rows.dtype), tile_size
+        ).nonzero()[:, 0]
+        tile = (base_r + row_in_box * tiles_x + col_in_box).index_select(0, touches)
+        keys.append(tile * m + rank_r.index_select(0, touches))
+    key = torch.cat(keys)
     if (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1) * m < 2**31:
         key = key.int()  # 32-bit keys sort about twice as fast for large R
-    order = torch.argsort(key)
-    return TileIntersections(tile[order], pair[order], tiles_x, tiles_y)
+    key = key.index_select(0, argsort_distinct(key))
+    tile, rank = key.div(m, rounding_mode="floor").long(), key.remainder(m).long()
+    return TileIntersections(tile, by_depth.index_select(0, rank), tiles_x, tiles_y)
 
 
 def _blocks(counts_sorted: np.ndarray, tile_pixels: int, max_elements: int) -> list[tuple[int, int]]:
