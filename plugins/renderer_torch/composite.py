@@ -114,9 +114,22 @@ def _composite_forward(coef, basis, features):
     return out, (alpha, one_minus, weight)
 
 
-def _composite_backward(grad_out, basis, features, may_clamp, alpha, one_minus, weight):
+def clamped_fragments(coef: torch.Tensor, log_opacities: torch.Tensor, basis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(slot ``[n]``, pixel ``[n]``), ascending, of the fragments whose alpha is held at the 0.99
+    clamp, from the slots' coefficients ``coef [S, 6]`` and log opacities ``[S]``.
+
+    Only Gaussians with opacity >= 0.99 can reach the clamp (the exponent peaks at log o), and
+    then only near their centre: a few slots are evaluated and a few fragments found, where a
+    dense mask over every block would cost a fifth of the backward pass.
+    """
+    candidates = (log_opacities >= LOG_ALPHA_MAX).nonzero()[:, 0]
+    slot, pixel = (torch.matmul(coef.index_select(0, candidates), basis.t()) >= LOG_ALPHA_MAX).nonzero(as_tuple=True)
+    return candidates.index_select(0, slot), pixel
+
+
+def _composite_backward(grad_out, basis, features, clamped, alpha, one_minus, weight):
     """One block: (grad of coef ``[T, K, 6]``, grad of features ``[T, K, F]``) from grad of out ``[T, P, F]``;
-    ``may_clamp [T, K]``: the slots whose opacity reaches the 0.99 clamp."""
+    ``clamped``: (tile, pixel, slot) indices of the block's fragments at the 0.99 alpha clamp, or None."""
     grad_features = torch.bmm(weight.transpose(1, 2), grad_out)  # [T, K, F]
     contrib = torch.bmm(grad_out, features.transpose(1, 2)).mul_(weight)  # [T, P, K]: w (f . g)
     scan = torch.cumsum(contrib, dim=2)
@@ -125,12 +138,8 @@ def _composite_backward(grad_out, basis, features, may_clamp, alpha, one_minus, 
     # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
     # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
     d_exponent = contrib.add_(minus_suffix.mul_(odds))
-    # clamped fragments (alpha = 0.99) have no gradient; only Gaussians with opacity >= 0.99 can
-    # reach the clamp, so only their columns are checked (a dense mask costs a fifth of the backward)
-    if may_clamp.any():
-        tile_idx, slot_idx = may_clamp.nonzero(as_tuple=True)
-        clamped = alpha[tile_idx, :, slot_idx] >= ALPHA_MAX  # [n, P]
-        d_exponent[tile_idx, :, slot_idx] = d_exponent[tile_idx, :, slot_idx].masked_fill_(clamped, 0.0)
+    if clamped is not None:  # clamped fragments (alpha = 0.99) have no gradient
+        d_exponent.index_put_(clamped, d_exponent.new_zeros(()))
     grad_coef = torch.matmul(basis.t(), d_exponent).transpose(1, 2)  # [T, K, 6]
     return grad_coef, grad_features
 
@@ -164,24 +173,30 @@ class CompositeBlocks(torch.autograd.Function):
             del for_backward
             start = end
         if keep:
-            # only slots with opacity >= 0.99 can reach the alpha clamp (the exponent peaks at log o)
-            ctx.save_for_backward(slots, means_local, coef, basis, slots[:, 5] >= LOG_ALPHA_MAX)
+            ctx.save_for_backward(slots, means_local, coef, basis)
         ctx.blocks = saved
         ctx.shapes = shapes
         return torch.cat(outs) if outs else slots.new_zeros(0, basis.shape[0], features.shape[1])
 
     @staticmethod
     def backward(ctx, grad_out):
-        slots, means_local, coef, basis, may_clamp = ctx.saved_tensors
+        slots, means_local, coef, basis = ctx.saved_tensors
         features = slots[:, 6:]
         grad_coef = torch.empty_like(coef)
         grad_slots = torch.empty_like(slots)
+        clamp_slot, clamp_pixel = clamped_fragments(coef, slots[:, 5], basis)
+        block_starts = torch.tensor([0] + [T * K for T, K in ctx.shapes], device=coef.device).cumsum(0)
+        clamp_bounds = torch.searchsorted(clamp_slot, block_starts).tolist()
         start, tile_start = 0, 0
-        for (T, K), for_backward in zip(ctx.shapes, ctx.blocks):
+        for b, ((T, K), for_backward) in enumerate(zip(ctx.shapes, ctx.blocks)):
             end = start + T * K
+            lo, hi = clamp_bounds[b], clamp_bounds[b + 1]
+            clamped = None
+            if hi > lo:
+                local = clamp_slot[lo:hi] - start
+                clamped = (local.div(K, rounding_mode="floor"), clamp_pixel[lo:hi], local.remainder(K))
             g_coef, g_feat = _composite_backward(
-                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1),
-                may_clamp[start:end].reshape(T, K), *for_backward
+                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1), clamped, *for_backward
             )
             grad_coef[start:end] = g_coef.reshape(T * K, 6)
             grad_slots[start:end, 6:] = g_feat.reshape(T * K, -1)
