@@ -137,7 +137,7 @@ def _composite_backward(grad_out, basis, features, clamped, alpha, one_minus, we
     odds = torch.div(alpha, one_minus, out=one_minus)  # alpha / (1 - alpha), in place: the block's last use of it
     # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
     # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
-    d_exponent = contrib.add_(minus_suffix.mul_(odds))
+    d_exponent = contrib.addcmul_(minus_suffix, odds)
     if clamped is not None:  # clamped fragments (alpha = 0.99) have no gradient
         d_exponent.index_put_(clamped, d_exponent.new_zeros(()))
     grad_coef = torch.matmul(basis.t(), d_exponent).transpose(1, 2)  # [T, K, 6]
