@@ -45,42 +45,46 @@ def tile_basis(tile_size: int, dtype: torch.dtype, device: torch.device) -> torc
 
 
 def exponent_coefficients(
-    means_local: torch.Tensor,  # [..., 2] projected means relative to their tile's centre
-    conics: torch.Tensor,  # [..., 3] (a, b, c)
-    log_opacities: torch.Tensor,  # [...]
+    means_local: torch.Tensor,  # [2, S] projected means relative to their tile's centre
+    conics: torch.Tensor,  # [3, S] (a, b, c)
+    log_opacities: torch.Tensor,  # [S]
 ) -> torch.Tensor:
-    """``[..., 6]`` coefficients of ``log(o) - sigma`` on the basis of :func:`tile_basis`."""
-    mx, my = means_local.unbind(-1)
-    a, b, c = conics.unbind(-1)
+    """``[6, S]`` coefficients of ``log(o) - sigma`` on the basis of :func:`tile_basis`.
+
+    Per-slot data is laid out attribute-major (``[attributes, S]``): every op then runs over
+    contiguous rows, several times faster on CPU than over the columns of an ``[S, attributes]`` table.
+    """
+    mx, my = means_local
+    a, b, c = conics
     ha, hc = 0.5 * a, 0.5 * c
     const = log_opacities - (ha * mx * mx + b * mx * my + hc * my * my)
-    return torch.stack([const, a * mx + b * my, b * mx + c * my, -ha, -b, -hc], -1)
+    return torch.stack([const, a * mx + b * my, b * mx + c * my, -ha, -b, -hc])
 
 
 def exponent_coefficients_backward(
-    means_local: torch.Tensor,  # [S, 2]
-    conics: torch.Tensor,  # [S, 3]
-    coef: torch.Tensor,  # [S, 6] from exponent_coefficients
-    grad_coef: torch.Tensor,  # [S, 6]
+    means_local: torch.Tensor,  # [2, S]
+    conics: torch.Tensor,  # [3, S]
+    coef: torch.Tensor,  # [6, S] from exponent_coefficients
+    grad_coef: torch.Tensor,  # [6, S]
 ) -> torch.Tensor:
-    """``[S, 6]`` gradient with respect to (mean x, mean y, a, b, c, log opacity) of :func:`exponent_coefficients`.
+    """``[6, S]`` gradient with respect to (mean x, mean y, a, b, c, log opacity) of :func:`exponent_coefficients`.
 
     With ``coef = [lo - q(m), a mx + b my, b mx + c my, -a/2, -b, -c/2]``:
     d/dm = -g0 (coef1, coef2) + (a g1 + b g2, b g1 + c g2), d/da = -g0 mx^2/2 + g1 mx - g3/2,
     d/db = -g0 mx my + g1 my + g2 mx - g4, d/dc = -g0 my^2/2 + g2 my - g5/2, d/dlo = g0.
     """
-    mx, my = means_local.unbind(-1)
-    a, b, c = conics.unbind(-1)
-    g0, g1, g2, g3, g4, g5 = grad_coef.unbind(-1)
+    mx, my = means_local
+    a, b, c = conics
+    g0, g1, g2, g3, g4, g5 = grad_coef
     half_g0 = 0.5 * g0
     return torch.stack([
-        a * g1 + b * g2 - g0 * coef[:, 1],
-        b * g1 + c * g2 - g0 * coef[:, 2],
+        a * g1 + b * g2 - g0 * coef[1],
+        b * g1 + c * g2 - g0 * coef[2],
         (g1 - half_g0 * mx) * mx - 0.5 * g3,
         g1 * my + g2 * mx - g0 * mx * my - g4,
         (g2 - half_g0 * my) * my - 0.5 * g5,
         g0,
-    ], -1)
+    ])
 
 
 def _below(value: float, dtype: torch.dtype) -> float:
@@ -116,14 +120,14 @@ def _composite_forward(coef, basis, features):
 
 def clamped_fragments(coef: torch.Tensor, log_opacities: torch.Tensor, basis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(slot ``[n]``, pixel ``[n]``), ascending, of the fragments whose alpha is held at the 0.99
-    clamp, from the slots' coefficients ``coef [S, 6]`` and log opacities ``[S]``.
+    clamp, from the slots' coefficients ``coef [6, S]`` and log opacities ``[S]``.
 
     Only Gaussians with opacity >= 0.99 can reach the clamp (the exponent peaks at log o), and
     then only near their centre: a few slots are evaluated and a few fragments found, where a
     dense mask over every block would cost a fifth of the backward pass.
     """
     candidates = (log_opacities >= LOG_ALPHA_MAX).nonzero()[:, 0]
-    slot, pixel = (torch.matmul(coef.index_select(0, candidates), basis.t()) >= LOG_ALPHA_MAX).nonzero(as_tuple=True)
+    slot, pixel = (torch.matmul(coef.index_select(1, candidates).t(), basis.t()) >= LOG_ALPHA_MAX).nonzero(as_tuple=True)
     return candidates.index_select(0, slot), pixel
 
 
@@ -149,24 +153,25 @@ class CompositeBlocks(torch.autograd.Function):
     pixels (so that the gradients of the slots are assembled once, in closed form, not through a
     graph of slices and per-block pieces).
 
-    Inputs: ``slots [S, 6 + F]`` = (mean x, mean y, conic a, b, c, log opacity, features) of all
-    slots, block after block, block ``b`` holding ``T_b x K_b`` slots in tile-major order;
-    ``centres [S, 2]``: the pixel centre of each slot's tile (no gradient); ``basis [P, 6]``;
-    ``shapes``: the ``(T_b, K_b)``. Output: ``[sum T_b, P, F]``, the blocks' tiles in order.
+    Inputs: ``slots [6 + F, S]`` = (mean x, mean y, conic a, b, c, log opacity, features) of all
+    slots, attribute-major, block after block, block ``b`` holding ``T_b x K_b`` slots in
+    tile-major order; ``centres [2, S]``: the pixel centre of each slot's tile (no gradient);
+    ``basis [P, 6]``; ``shapes``: the ``(T_b, K_b)``. Output: ``[sum T_b, P, F]``, the blocks'
+    tiles in order.
     """
 
     @staticmethod
     def forward(ctx, slots, centres, basis, shapes):
-        means_local = slots[:, 0:2] - centres
-        coef = exponent_coefficients(means_local, slots[:, 2:5], slots[:, 5])  # [S, 6]
-        features = slots[:, 6:]
+        means_local = slots[0:2] - centres
+        coef = exponent_coefficients(means_local, slots[2:5], slots[5])  # [6, S]
+        features = slots[6:]
         # without a backward pass to come (no_grad renders) the per-block tensors are dropped at
         # once, so the next block reuses their memory
         keep = ctx.needs_input_grad[0]
         outs, saved, start = [], [], 0
         for T, K in shapes:
             end = start + T * K
-            out, for_backward = _composite_forward(coef[start:end].reshape(T, K, 6), basis, features[start:end].reshape(T, K, -1))
+            out, for_backward = _composite_forward(_block(coef, start, T, K), basis, _block(features, start, T, K))
             outs.append(out)
             if keep:
                 saved.append(for_backward)
@@ -176,31 +181,35 @@ class CompositeBlocks(torch.autograd.Function):
             ctx.save_for_backward(slots, means_local, coef, basis)
         ctx.blocks = saved
         ctx.shapes = shapes
-        return torch.cat(outs) if outs else slots.new_zeros(0, basis.shape[0], features.shape[1])
+        return torch.cat(outs) if outs else slots.new_zeros(0, basis.shape[0], features.shape[0])
 
     @staticmethod
     def backward(ctx, grad_out):
         slots, means_local, coef, basis = ctx.saved_tensors
-        features = slots[:, 6:]
+        features = slots[6:]
         grad_coef = torch.empty_like(coef)
         grad_slots = torch.empty_like(slots)
-        clamp_slot, clamp_pixel = clamped_fragments(coef, slots[:, 5], basis)
+        clamp_slot, clamp_pixel = clamped_fragments(coef, slots[5], basis)
         block_starts = torch.tensor([0] + [T * K for T, K in ctx.shapes], device=coef.device).cumsum(0)
         clamp_bounds = torch.searchsorted(clamp_slot, block_starts).tolist()
         start, tile_start = 0, 0
         for b, ((T, K), for_backward) in enumerate(zip(ctx.shapes, ctx.blocks)):
-            end = start + T * K
             lo, hi = clamp_bounds[b], clamp_bounds[b + 1]
             clamped = None
             if hi > lo:
                 local = clamp_slot[lo:hi] - start
                 clamped = (local.div(K, rounding_mode="floor"), clamp_pixel[lo:hi], local.remainder(K))
             g_coef, g_feat = _composite_backward(
-                grad_out[tile_start : tile_start + T], basis, features[start:end].reshape(T, K, -1), clamped, *for_backward
+                grad_out[tile_start : tile_start + T], basis, _block(features, start, T, K), clamped, *for_backward
             )
-            grad_coef[start:end] = g_coef.reshape(T * K, 6)
-            grad_slots[start:end, 6:] = g_feat.reshape(T * K, -1)
-            start, tile_start = end, tile_start + T
+            _block(grad_coef, start, T, K).copy_(g_coef)
+            _block(grad_slots[6:], start, T, K).copy_(g_feat)
+            start, tile_start = start + T * K, tile_start + T
         ctx.blocks = None
-        grad_slots[:, :6] = exponent_coefficients_backward(means_local, slots[:, 2:5], coef, grad_coef)
+        grad_slots[:6] = exponent_coefficients_backward(means_local, slots[2:5], coef, grad_coef)
         return grad_slots, None, None, None
+
+
+def _block(rows: torch.Tensor, start: int, T: int, K: int) -> torch.Tensor:
+    """``[T, K, A]`` view of the slots ``start .. start + T K`` of attribute-major ``rows [A, S]``."""
+    return rows[:, start : start + T * K].unflatten(1, (T, K)).permute(1, 2, 0)

@@ -176,15 +176,15 @@ def rasterize(
     P = tile_size * tile_size
     dtype, device = proj.means2d.dtype, proj.means2d.device
     basis = tile_basis(tile_size, dtype, device)  # [P, 6]
-    # everything a slot needs per Gaussian in one table, plus a last row for padding slots
-    # (opacity exp(-1e4) = 0): one gather for all blocks
+    # everything a slot needs per Gaussian in one attribute-major table [11, M + 1], whose last
+    # column is for padding slots (opacity exp(-1e4) = 0): one gather for all blocks
     table = torch.cat(
-        [proj.means2d, proj.conics, torch.log(proj.opacities)[:, None], proj.colors, proj.depths[:, None],
-         torch.ones_like(proj.depths[:, None])], -1,
-    )  # [M, 11]
-    padding_row = torch.zeros(1, table.shape[1], dtype=dtype, device=device)
-    padding_row[0, 5] = -1e4
-    table = torch.cat([table, padding_row])
+        [proj.means2d.t(), proj.conics.t(), torch.log(proj.opacities)[None], proj.colors.t(), proj.depths[None],
+         torch.ones_like(proj.depths[None])]
+    )
+    padding_column = torch.zeros(table.shape[0], 1, dtype=dtype, device=device)
+    padding_column[5] = -1e4
+    table = torch.cat([table, padding_column], 1)
 
     with torch.no_grad():
         counts = torch.bincount(isect.tile, minlength=num_tiles)  # [num_tiles]
@@ -194,7 +194,7 @@ def rasterize(
         nonempty = int((counts_sorted > 0).sum())
         pair_or_pad = torch.cat([isect.pair, torch.tensor([len(proj)], device=device)])  # index R: the padding row
         local = tile_order % (tiles_x * tiles_y)
-        centres = torch.stack([(local % tiles_x).to(dtype), (local // tiles_x).to(dtype)], -1) * tile_size + 0.5 * tile_size
+        centres = torch.stack([(local % tiles_x).to(dtype), (local // tiles_x).to(dtype)]) * tile_size + 0.5 * tile_size  # [2, tiles]
     blocks = _blocks(counts_sorted[:nonempty], P, chunk_elements)
     with torch.no_grad():
         slot_rows, shapes = [], []
@@ -213,8 +213,8 @@ def rasterize(
             slot_tile = torch.repeat_interleave(torch.arange(nonempty, device=device), slots_per_tile)  # [S]
     acc = torch.zeros(num_tiles, P, 5, dtype=dtype, device=device)
     if shapes:
-        g = table.index_select(0, pair)  # [S, 11], one gather for all blocks
-        out = CompositeBlocks.apply(g, centres[slot_tile], basis, shapes)  # [nonempty, P, 5]
+        g = table.index_select(1, pair)  # [11, S], one gather for all blocks
+        out = CompositeBlocks.apply(g, centres.index_select(1, slot_tile), basis, shapes)  # [nonempty, P, 5]
         acc = acc.index_copy(0, tile_order[:nonempty], out)
     img = acc.reshape(num_poses, tiles_y, tiles_x, tile_size, tile_size, 5)
     img = img.permute(0, 1, 3, 2, 4, 5).reshape(num_poses, tiles_y * tile_size, tiles_x * tile_size, 5)
