@@ -67,14 +67,14 @@ def _nearest_in_interval(lo: torch.Tensor, length: int) -> torch.Tensor:
 def _ellipse_touches_tile(rows: torch.Tensor, x0: torch.Tensor, y0: torch.Tensor, tile_size: int) -> torch.Tensor:
     """``[R]`` bool: does the alpha >= 1/255 ellipse reach a pixel centre of the tile at pixel ``(x0, y0)``?
 
-    ``rows [R, 8]``: (mean x, mean y, a/2, b, c/2, -b/c, -b/a, limit) per pair, where the ellipse
+    ``rows [8, R]``: (mean x, mean y, a/2, b, c/2, -b/c, -b/a, limit) per pair, where the ellipse
     is ``sigma = d^T conic d / 2 <= limit``. The minimum of the convex ``sigma`` over the rectangle
     of pixel centres lies on an edge that faces the mean (on none when the mean is inside), so one
     vertical segment (at the nearest x of the rectangle, the mean's own x when it is inside in x)
     and one horizontal segment are searched, each by its closed-form 1D minimum. Conservative by
     a small slack (float rounding).
     """
-    mx, my, ha, b, hc, slope_y, slope_x, limit = rows.unbind(-1)
+    mx, my, ha, b, hc, slope_y, slope_x, limit = rows
     span = tile_size - 1
     lo_x = x0 + 0.5 - mx  # pixel-centre rectangle relative to the mean
     lo_y = y0 + 0.5 - my
@@ -119,24 +119,30 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     rank_multi = (~single).nonzero()[:, 0]
     keys = [base_tile[rank_single] * m + rank_single]
     if len(rank_multi):
-        conics = proj.conics.detach().index_select(0, by_depth[rank_multi])
-        a, b, c = conics.unbind(-1)
+        a, b, c = proj.conics.detach().index_select(0, by_depth[rank_multi]).t()
         limit = torch.log(255.0 * proj.opacities.detach().index_select(0, by_depth[rank_multi]))  # sigma <= limit: alpha >= 1/255
         box_counts = counts[rank_multi]
+        num_rows = int(box_counts.sum())
+        # every per-row quantity as a row of one float matrix [14, R] (contiguous rows, one
+        # repeat for all); the integers in it are exact below 2^24
+        exact = max(num_rows, m, (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1)) < 2**24
+        fd = torch.float32 if exact else torch.float64
         first = torch.cumsum(box_counts, 0) - box_counts
-        ints = torch.stack([rank_multi, first, nx[rank_multi], base_tile[rank_multi], tx0[rank_multi], ty0[rank_multi]], -1)
-        floats = torch.stack([mean[rank_multi, 0], mean[rank_multi, 1], 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit], -1)
-        rank_r, first_r, nx_r, base_r, tx0_r, ty0_r = torch.repeat_interleave(ints, box_counts, dim=0).unbind(-1)
-        rows = torch.repeat_interleave(floats, box_counts, dim=0)  # [R, 8]
-        local = torch.arange(rows.shape[0], device=device) - first_r  # index inside the box, row-major
-        # local // nx in floating point: exact for these small integers and much faster than integer division
-        row_in_box = torch.floor(local.to(torch.float64) / nx_r.to(torch.float64)).long()
-        col_in_box = local - row_in_box * nx_r
+        per_box = torch.stack([
+            mean[rank_multi, 0].to(fd), mean[rank_multi, 1].to(fd), 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit,
+            first.to(fd), nx[rank_multi].to(fd), tx0[rank_multi].to(fd), ty0[rank_multi].to(fd),
+            base_tile[rank_multi].to(fd), rank_multi.to(fd),
+        ])
+        rows = torch.repeat_interleave(per_box, box_counts, dim=1, output_size=num_rows)
+        first_r, nx_r, tx0_r, ty0_r, base_r, rank_r = rows[8:]
+        local = torch.arange(num_rows, dtype=fd, device=device).sub_(first_r)  # index inside the box, row-major
+        row_in_box = torch.floor(local / nx_r)  # exact: local < nx ny is a small integer
+        col_in_box = local.sub_(row_in_box * nx_r)
         touches = _ellipse_touches_tile(
-            rows, ((tx0_r + col_in_box) * tile_size).to(rows.dtype), ((ty0_r + row_in_box) * tile_size).to(rows.dtype), tile_size
+            rows[:8], (tx0_r + col_in_box).mul_(tile_size), (ty0_r + row_in_box).mul_(tile_size), tile_size
         ).nonzero()[:, 0]
-        tile = (base_r + row_in_box * tiles_x + col_in_box).index_select(0, touches)
-        keys.append(tile * m + rank_r.index_select(0, touches))
+        tile = row_in_box.mul_(tiles_x).add_(col_in_box).add_(base_r).index_select(0, touches).long()
+        keys.append(tile * m + rank_r.index_select(0, touches).long())
     key = torch.cat(keys)
     if (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1) * m < 2**31:
         key = key.int()  # 32-bit keys sort about twice as fast for large R

@@ -46,14 +46,14 @@ def sigma_at(proj: ProjectedGaussians, px: torch.Tensor, py: torch.Tensor) -> to
 def ellipse_rows(proj: ProjectedGaussians) -> torch.Tensor:
     a, b, c = proj.conics.unbind(-1)
     limit = torch.log(255.0 * proj.opacities)
-    return torch.stack([proj.means2d[:, 0], proj.means2d[:, 1], 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit], -1)
+    return torch.stack([proj.means2d[:, 0], proj.means2d[:, 1], 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit])  # [8, M]
 
 
 @pytest.mark.parametrize("tile_size", [4, 8, 16])
 def test_ellipse_tile_test_is_conservative_and_tight(tile_size):
     proj = random_ellipses(400, seed=tile_size)
     rows = ellipse_rows(proj)
-    limit = rows[:, 7]
+    limit = rows[7]
     for x0, y0 in [(0, 0), (8, 16), (24, 8), (32, 32), (-8, 40)]:
         touches = _ellipse_touches_tile(rows, torch.full((400,), float(x0)), torch.full((400,), float(y0)), tile_size)
         centres = torch.arange(tile_size) + 0.5
