@@ -16,7 +16,7 @@ class TorchRendererConfig:
             "antialiased" mode); off reproduces the original 3DGS rasterizer.
         sh_degree: SH bands used for colour; -1 = all bands the scene has.
         tile_size: tile edge in pixels; each (tile, Gaussian) pair evaluates ``tile_size^2`` pixels.
-            0 = per render: 4 when the median Gaussian is smaller than 4 px across, else 8 (the
+            0 = per render: 4 when the median Gaussian is smaller than 11 px across, else 8 (the
             image does not depend on it, only the speed).
         chunk_elements: (tile, Gaussian) x pixel evaluations per compositing block; bounds peak
             memory, and small blocks stay in the CPU caches (2^18 was fastest on a 2-core Xeon).

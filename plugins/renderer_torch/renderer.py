@@ -15,6 +15,9 @@ from .projection import Intrinsics, ProjectedGaussians, cull, project
 from .rasterize import rasterize
 
 
+SMALL_TILE_MAX_EXTENT = 5.5  # px, half size: below it the automatic tile size is 4
+
+
 class TorchRenderer(Renderer):
     """Tile-based differentiable 3DGS rasterizer (gsplat/Inria conventions) in plain PyTorch.
 
@@ -48,12 +51,14 @@ class TorchRenderer(Renderer):
         )
 
     def tile_size_for(self, proj: ProjectedGaussians) -> int:
-        """The configured tile size, or for 0: 4 px tiles for Gaussians under 4 px across (median), else 8."""
+        """The configured tile size, or for 0: 4 px tiles when the median alpha >= 1/255 box of the
+        Gaussians is under 11 px across, else 8 (measured crossover of forward+backward on the
+        benchmark scene: 4 px tiles 8 % faster at 8 px across, 4 % slower at 15 px; ``benchmarks/render.py``)."""
         if self.cfg.tile_size > 0:
             return self.cfg.tile_size
         if len(proj) == 0:
             return 8
-        return 4 if float(proj.extents.amax(-1).median()) < 2.0 else 8
+        return 4 if float(proj.extents.amax(-1).median()) < SMALL_TILE_MAX_EXTENT else 8
 
     def render(
         self,
