@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import torch
 
 from .ewa import ProjectRows
-from .sh import sh_to_color
+from .sh import ShColorRows
 
 ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
 EXTENT_MAX_SIGMA = math.sqrt(2.0 * math.log(255.0))  # extent where opacity 1 falls to 1/255 (3.33 sigma)
@@ -58,6 +58,9 @@ class ProjectedGaussians:
         opacities: ``[M]`` (times the antialiasing compensation when enabled).
         colors: ``[M, 3]`` SH colour seen from the pose's camera centre.
         extents: ``[M, 2]`` half sizes in pixels of the box where alpha >= 1/255 (no gradient).
+
+    :func:`project` stores the ``[M, k]`` fields attribute-major (each is the transpose of a
+    contiguous ``[k, M]`` tensor): ``field.t()`` gives contiguous rows at no cost.
     """
 
     pose_index: torch.Tensor
@@ -133,37 +136,44 @@ def project(
     eps2d: float,
     antialiased: bool,
 ) -> ProjectedGaussians:
-    """Differentiable projection of the candidate pairs; drops those that do not touch the image."""
-    rotations = cam_from_world[:, :3, :3].contiguous()  # [B, 3, 3]; contiguous: much faster row gathers
-    translations = cam_from_world[:, :3, 3].contiguous()  # [B, 3]
-    mean = means.index_select(0, gaussian_index)  # [M, 3]
+    """Differentiable projection of the candidate pairs; drops those that do not touch the image.
+
+    The work runs attribute-major (``[components, M]`` rows, see :class:`ProjectRows`); the
+    returned ``[M, k]`` fields are transposed views of those rows.
+    """
+    # pose and Gaussian components as rows, gathered per pair (index_select along dim 1 of the
+    # transposed [N, k] tables gives contiguous rows)
+    rotations = cam_from_world[:, :3, :3].reshape(-1, 9).t().index_select(1, pose_index)  # [9, M]
+    translations = cam_from_world[:, :3, 3].t().index_select(1, pose_index)  # [3, M]
+    mean = means.t().index_select(1, gaussian_index)  # [3, M]
     means2d, conics, depths, opac, cov_diag, ok = ProjectRows.apply(
-        mean, quats.index_select(0, gaussian_index), scales.index_select(0, gaussian_index),
-        opacities.index_select(0, gaussian_index), rotations.index_select(0, pose_index),
-        translations.index_select(0, pose_index), (intr.fx, intr.fy, intr.cx, intr.cy), intr.limits,
-        near, far, eps2d, antialiased,
+        mean, quats.t().index_select(1, gaussian_index), scales.t().index_select(1, gaussian_index),
+        opacities.index_select(0, gaussian_index), rotations, translations,
+        (intr.fx, intr.fy, intr.cx, intr.cy), intr.limits, near, far, eps2d, antialiased,
     )
     with torch.no_grad():
         # alpha >= 1/255 inside the ellipse d^T S^-1 d <= 2 log(255 o); its bounding box:
         r2 = 2.0 * torch.log((opac * 255.0).clamp_min(1.0))
-        ext = (r2[:, None] * cov_diag.clamp_min(0)).sqrt()  # [M, 2]
-        u, v = means2d.unbind(-1)
+        ext = (r2 * cov_diag.clamp_min(0)).sqrt()  # [2, M]
+        u, v = means2d
         visible = (
             ok & (opac >= ALPHA_MIN)
-            & (u + ext[:, 0] >= 0.5) & (u - ext[:, 0] <= intr.width - 0.5)
-            & (v + ext[:, 1] >= 0.5) & (v - ext[:, 1] <= intr.height - 0.5)
+            & (u + ext[0] >= 0.5) & (u - ext[0] <= intr.width - 0.5)
+            & (v + ext[1] >= 0.5) & (v - ext[1] <= intr.height - 0.5)
         )
         keep = visible.nonzero()[:, 0]
-    centers = -(rotations.transpose(1, 2) @ translations[:, :, None])[..., 0]  # [B, 3] camera centres
+    world_rotations = cam_from_world[:, :3, :3]
+    centers = -(world_rotations.transpose(1, 2) @ cam_from_world[:, :3, 3:])[..., 0]  # [B, 3] camera centres
     kept_gaussians, kept_poses = gaussian_index[keep], pose_index[keep]
-    colors = sh_to_color(sh.index_select(0, kept_gaussians), mean[keep] - centers.index_select(0, kept_poses))
+    view_dirs = mean.index_select(1, keep) - centers.t().index_select(1, kept_poses)  # [3, K]
+    colors = ShColorRows.apply(sh.index_select(0, kept_gaussians), view_dirs)  # [3, K]
     return ProjectedGaussians(
         pose_index=kept_poses,
         gaussian_index=kept_gaussians,
-        means2d=means2d[keep],
-        conics=conics[keep],
-        depths=depths[keep],
-        opacities=opac[keep],
-        colors=colors,
-        extents=ext[keep],
+        means2d=means2d.index_select(1, keep).t(),
+        conics=conics.index_select(1, keep).t(),
+        depths=depths.index_select(0, keep),
+        opacities=opac.index_select(0, keep),
+        colors=colors.t(),
+        extents=ext.index_select(1, keep).t(),
     )

@@ -27,10 +27,16 @@ def random_rows(seed: int, num: int = 64):
     return means, quats, scales, opacities, poses[pose_index, :3, :3].contiguous(), poses[pose_index, :3, 3].contiguous()
 
 
+def attribute_major(means, quats, scales, opacities, rotations, translations):
+    """The layout ProjectRows takes: one contiguous row per component."""
+    rows = [t.reshape(t.shape[0], -1).t().contiguous() for t in (means, quats, scales, rotations, translations)]
+    return rows[0], rows[1], rows[2], opacities, rows[3], rows[4]
+
+
 @pytest.mark.parametrize("antialiased", [False, True], ids=["classic", "antialiased"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_project_rows_matches_autograd(seed, antialiased):
-    inputs = [x.clone().requires_grad_(True) for x in random_rows(seed)]
+    inputs = [x.clone().requires_grad_(True) for x in attribute_major(*random_rows(seed))]
     constants = ((INTR.fx, INTR.fy, INTR.cx, INTR.cy), INTR.limits, 0.01, 1e10, 0.3, antialiased)
     fast = ProjectRows.apply(*inputs, *constants)
     ok = fast[5]
@@ -38,9 +44,10 @@ def test_project_rows_matches_autograd(seed, antialiased):
     ref_inputs = [x.detach().clone().requires_grad_(True) for x in inputs]
     ref = projection_reference(*ref_inputs, *constants)
     g = torch.Generator().manual_seed(seed + 10)
-    weights = [torch.randn(t.shape, generator=g, dtype=t.dtype) * ok.reshape(-1, *([1] * (t.dim() - 1))) for t in ref]
+    weights = [torch.randn(t.shape, generator=g, dtype=t.dtype) * ok for t in ref]
     for got, want in zip(fast[:4], ref):
-        assert torch.allclose(got[ok], want[ok], rtol=1e-10, atol=1e-10)
+        assert got.shape == want.shape
+        assert torch.allclose(got[..., ok], want[..., ok], rtol=1e-10, atol=1e-10)
     sum(((t * w).sum() for t, w in zip(fast[:4], weights))).backward()
     sum(((t * w).sum() for t, w in zip(ref, weights))).backward()
     for name, got, want in zip(["means", "quats", "scales", "opacities", "rotations", "translations"], inputs, ref_inputs):

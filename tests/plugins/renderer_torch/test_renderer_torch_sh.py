@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 
 from lsgsfw.geometry import apply_increment, look_at
 from lsgsfw.testing import random_scene, tiny_camera
 from lsgsfw_plugins.renderer_torch import TorchRenderer
-from lsgsfw_plugins.renderer_torch.sh import C0, sh_basis, sh_to_color
+from lsgsfw_plugins.renderer_torch.sh import C0, ShColorRows, sh_basis, sh_to_color
 
 
 def colours(renderer, scene, camera, pose):
@@ -67,3 +68,23 @@ def test_basis_is_orthonormal_on_the_sphere():
 def test_colour_clamps_negative_values_at_zero():
     sh = torch.full((1, 1, 3), -10.0)
     assert (sh_to_color(sh, torch.tensor([[0.0, 0.0, 1.0]])) == 0).all()
+
+
+@pytest.mark.parametrize("degree", [0, 1, 2, 3])
+def test_colour_rows_match_autograd_oracle(degree):
+    """ShColorRows (hand-written backward) against sh_to_color (plain autograd), float64."""
+    g = torch.Generator().manual_seed(degree)
+    num = 200
+    sh = (torch.randn(num, (degree + 1) ** 2, 3, generator=g, dtype=torch.float64) * 0.6).requires_grad_()
+    dirs = (torch.randn(3, num, generator=g, dtype=torch.float64) * 3.0).requires_grad_()
+    weights = torch.randn(num, 3, generator=g, dtype=torch.float64)
+    got = ShColorRows.apply(sh, dirs).t()
+    sh_ref, dirs_ref = sh.detach().clone().requires_grad_(), dirs.detach().clone().requires_grad_()
+    want = sh_to_color(sh_ref, dirs_ref.t())
+    assert bool((want == 0).any()) and bool((want > 0).any())  # both sides of the clamp at 0
+    assert torch.allclose(got, want, rtol=1e-12, atol=1e-12)
+    (got * weights).sum().backward()
+    (want * weights).sum().backward()
+    assert torch.allclose(sh.grad, sh_ref.grad, rtol=1e-10, atol=1e-12)
+    want_dirs = dirs_ref.grad if degree > 0 else torch.zeros_like(dirs)  # degree 0 does not depend on the direction
+    assert torch.allclose(dirs.grad, want_dirs, rtol=1e-10, atol=1e-12)
