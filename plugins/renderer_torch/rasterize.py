@@ -103,13 +103,13 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
         empty = torch.zeros(0, dtype=torch.long, device=device)
         return TileIntersections(empty, empty, tiles_x, tiles_y)
     by_depth = depth_order(proj.depths.detach())  # [M]: Gaussian of each rank
-    mean = proj.means2d.detach().index_select(0, by_depth)
-    ext = proj.extents.index_select(0, by_depth)
+    mean = proj.means2d.detach().t().index_select(1, by_depth)  # [2, M] rows
+    ext = proj.extents.t().index_select(1, by_depth)
     # inclusive pixel ranges whose centres (i + 0.5) lie in [mean - ext, mean + ext] (+1 px slack)
-    x0 = torch.floor(mean[:, 0] - ext[:, 0] - 0.5).long().clamp(0, width - 1)
-    x1 = torch.ceil(mean[:, 0] + ext[:, 0] - 0.5).long().clamp(0, width - 1)
-    y0 = torch.floor(mean[:, 1] - ext[:, 1] - 0.5).long().clamp(0, height - 1)
-    y1 = torch.ceil(mean[:, 1] + ext[:, 1] - 0.5).long().clamp(0, height - 1)
+    x0 = torch.floor(mean[0] - ext[0] - 0.5).long().clamp(0, width - 1)
+    x1 = torch.ceil(mean[0] + ext[0] - 0.5).long().clamp(0, width - 1)
+    y0 = torch.floor(mean[1] - ext[1] - 0.5).long().clamp(0, height - 1)
+    y1 = torch.ceil(mean[1] + ext[1] - 0.5).long().clamp(0, height - 1)
     tx0, ty0 = x0 // tile_size, y0 // tile_size
     nx = x1 // tile_size - tx0 + 1
     counts = nx * (y1 // tile_size - ty0 + 1)  # [M] tiles per box
@@ -119,7 +119,7 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     rank_multi = (~single).nonzero()[:, 0]
     keys = [base_tile[rank_single] * m + rank_single]
     if len(rank_multi):
-        a, b, c = proj.conics.detach().index_select(0, by_depth[rank_multi]).t()
+        a, b, c = proj.conics.detach().t().index_select(1, by_depth[rank_multi])
         limit = torch.log(255.0 * proj.opacities.detach().index_select(0, by_depth[rank_multi]))  # sigma <= limit: alpha >= 1/255
         box_counts = counts[rank_multi]
         num_rows = int(box_counts.sum())
@@ -129,7 +129,7 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
         fd = torch.float32 if exact else torch.float64
         first = torch.cumsum(box_counts, 0) - box_counts
         per_box = torch.stack([
-            mean[rank_multi, 0].to(fd), mean[rank_multi, 1].to(fd), 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit,
+            mean[0, rank_multi].to(fd), mean[1, rank_multi].to(fd), 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit,
             first.to(fd), nx[rank_multi].to(fd), tx0[rank_multi].to(fd), ty0[rank_multi].to(fd),
             base_tile[rank_multi].to(fd), rank_multi.to(fd),
         ])
