@@ -121,6 +121,14 @@ def cull(
     return torch.cat(pose_idx), torch.cat(gauss_idx)
 
 
+def _per_pair(pose_rows: torch.Tensor, pose_index: torch.Tensor) -> torch.Tensor:
+    """``[k, M]``: the column ``pose_index`` of ``pose_rows [k, B]`` for every pair. One pose is
+    broadcast, not gathered: the gradient is then a sum, not a scatter-add of all M rows into one."""
+    if pose_rows.shape[1] == 1:
+        return pose_rows.expand(-1, pose_index.shape[0])
+    return pose_rows.index_select(1, pose_index)
+
+
 def project(
     means: torch.Tensor,  # [N, 3]
     quats: torch.Tensor,  # [N, 4]
@@ -143,8 +151,8 @@ def project(
     """
     # pose and Gaussian components as rows, gathered per pair (index_select along dim 1 of the
     # transposed [N, k] tables gives contiguous rows)
-    rotations = cam_from_world[:, :3, :3].reshape(-1, 9).t().index_select(1, pose_index)  # [9, M]
-    translations = cam_from_world[:, :3, 3].t().index_select(1, pose_index)  # [3, M]
+    rotations = _per_pair(cam_from_world[:, :3, :3].reshape(-1, 9).t(), pose_index)  # [9, M]
+    translations = _per_pair(cam_from_world[:, :3, 3].t(), pose_index)  # [3, M]
     mean = means.t().index_select(1, gaussian_index)  # [3, M]
     means2d, conics, depths, opac, cov_diag, ok = ProjectRows.apply(
         mean, quats.t().index_select(1, gaussian_index), scales.t().index_select(1, gaussian_index),
