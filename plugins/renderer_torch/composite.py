@@ -66,6 +66,7 @@ def exponent_coefficients_backward(
     conics: torch.Tensor,  # [3, S]
     coef: torch.Tensor,  # [6, S] from exponent_coefficients
     grad_coef: torch.Tensor,  # [6, S]
+    out: torch.Tensor | None = None,  # [6, S], written in place when given
 ) -> torch.Tensor:
     """``[6, S]`` gradient with respect to (mean x, mean y, a, b, c, log opacity) of :func:`exponent_coefficients`.
 
@@ -84,7 +85,7 @@ def exponent_coefficients_backward(
         g1 * my + g2 * mx - g0 * mx * my - g4,
         (g2 - half_g0 * my) * my - 0.5 * g5,
         g0,
-    ])
+    ], out=out)
 
 
 def _below(value: float, dtype: torch.dtype) -> float:
@@ -206,7 +207,7 @@ class CompositeBlocks(torch.autograd.Function):
             _block(grad_slots[6:], start, T, K).copy_(g_feat)
             start, tile_start = start + T * K, tile_start + T
         ctx.blocks = None
-        grad_slots[:6] = exponent_coefficients_backward(means_local, slots[2:5], coef, grad_coef)
+        exponent_coefficients_backward(means_local, slots[2:5], coef, grad_coef, out=grad_slots[:6])
         return grad_slots, None, None, None
 
 
