@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from .composite import CompositeBlocks, tile_basis
+from .sorting import argsort_distinct, depth_order
 from .projection import ProjectedGaussians
 
 PADDING_RATIO = 0.7  # a block's tiles hold at least this fraction of its largest tile's Gaussians
@@ -35,27 +36,6 @@ class TileIntersections:
     pair: torch.Tensor
     tiles_x: int
     tiles_y: int
-
-
-def argsort_distinct(keys: torch.Tensor) -> torch.Tensor:
-    """``[n]`` long permutation that sorts the distinct integer ``keys`` ``[n]`` ascending.
-
-    On CPU through numpy, whose vectorized quicksort is about 5x faster than ``torch.argsort``
-    for the 10^4-10^6 keys of a render; the keys are distinct, so every sort gives the same order.
-    """
-    if keys.device.type == "cpu":
-        return torch.from_numpy(np.argsort(keys.numpy()))
-    return torch.argsort(keys)
-
-
-def depth_order(depths: torch.Tensor) -> torch.Tensor:
-    """``[M]`` the stable ascending order of the positive ``depths`` ``[M]`` (ties keep index order)."""
-    m = depths.shape[0]
-    if depths.dtype == torch.float32 and m < 2**32:
-        # the bit patterns of positive floats order like their values; the index breaks ties
-        bits = depths.view(torch.int32).to(torch.int64)
-        return argsort_distinct(bits.bitwise_left_shift_(32).add_(torch.arange(m, device=depths.device)))
-    return torch.argsort(depths, stable=True)
 
 
 def _nearest_in_interval(lo: torch.Tensor, length: int) -> torch.Tensor:

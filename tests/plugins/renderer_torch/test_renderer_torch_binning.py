@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from lsgsfw_plugins.renderer_torch.projection import ProjectedGaussians
-from lsgsfw_plugins.renderer_torch.rasterize import _ellipse_touches_tile, argsort_distinct, bin_tiles, depth_order
+from lsgsfw_plugins.renderer_torch.rasterize import _ellipse_touches_tile, bin_tiles
+from lsgsfw_plugins.renderer_torch.sorting import argsort_distinct, depth_order, sort_distinct
 
 ALPHA_MIN = 1.0 / 255.0
 
@@ -101,3 +102,4 @@ def test_argsort_distinct_sorts(dtype):
     order = argsort_distinct(keys)
     assert order.dtype == torch.long
     assert torch.equal(keys[order], torch.sort(keys).values)
+    assert torch.equal(sort_distinct(keys), torch.sort(keys).values)
