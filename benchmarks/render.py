@@ -3,7 +3,8 @@
 Default: a table over image sizes (160x120, 320x240, 640x480) and map sizes (10k, 100k, 1M
 Gaussians) on a procedural aerial scene (a ground slab of Gaussians with 3D clutter, SH degree 3,
 seen from above so that the whole map is in view), then a map-size check: maps of 100k and 1M
-Gaussians with the same density, of which the camera sees the same 100k-Gaussian patch.
+Gaussians with the same density, both wider than the camera's footprint (the 100k map 1.5x), so
+that the camera sees the same patch (the same ~48k Gaussians) in both.
 
     python benchmarks/render.py [--sizes 160x120 320x240] [--counts 10000 100000] [--repeat 5]
 
@@ -36,6 +37,7 @@ from lsgsfw_plugins.renderer_torch import TorchRenderer
 
 FOV_DEG = 60.0
 SIDE = 10.0  # the camera's footprint on the ground, scene units
+MAP_SIZE_CHECK_SIDE = 1.5 * SIDE  # the 100k map of the map-size check: it fills the whole view
 
 
 def aerial_scene(num: int, side: float, seed: int = 0, sh_degree: int = 3) -> GaussianScene:
@@ -160,7 +162,7 @@ def run_table(args) -> None:
         print("\nmap-size check: same density, the camera sees the same patch (320x240)")
         camera, pose = aerial_view(320, 240)
         for count in (100_000, 1_000_000):
-            side = SIDE * math.sqrt(count / 100_000)
+            side = MAP_SIZE_CHECK_SIDE * math.sqrt(count / 100_000)
             scene = aerial_scene(count, side)
             r = time_view(renderer, scene, camera, pose, args.repeat)
             print(f"  map {count:>8} Gaussians: visible={r['visible']} fwd_ms={r['fwd_ms']:.1f} fwdbwd_ms={r['fwdbwd_ms']:.1f} peak_mb={r['peak_mb']:.0f}", flush=True)

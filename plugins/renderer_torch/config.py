@@ -21,6 +21,11 @@ class TorchRendererConfig:
         chunk_elements: (tile, Gaussian) x pixel evaluations per compositing block; bounds peak
             memory, and small blocks stay in the CPU caches (2^18 was fastest on a 2-core Xeon).
         cull_chunk: Gaussians per chunk of the first (cheap, gradient-free) culling pass.
+        cull_index_min_gaussians: maps with at least this many Gaussians are culled chunk by chunk
+            first (an index of spatially compact chunks, built once per map and rebuilt when its
+            means or scales change), so that a render costs what is visible, not the map size;
+            0 = never.
+        cull_index_chunk: Gaussians per chunk of that index.
     """
 
     name: str = "torch"
@@ -32,3 +37,5 @@ class TorchRendererConfig:
     tile_size: int = 0
     chunk_elements: int = 262_144
     cull_chunk: int = 1_000_000
+    cull_index_min_gaussians: int = 262_144
+    cull_index_chunk: int = 64

@@ -76,6 +76,21 @@ class ProjectedGaussians:
         return int(self.depths.shape[0])
 
 
+def screen_reach_bounds(intr: Intrinsics, eps2d: float) -> tuple[float, float, float]:
+    """(gain_x, gain_y, slack): a Gaussian of 3D reach ``r`` (3.33 x its largest scale) at depth
+    ``z`` reaches at most ``gain r / z + slack`` pixels from its projected centre."""
+    lx_max, lx_min, ly_max, ly_min = intr.limits
+    gain_x = intr.fx * math.sqrt(1.0 + max(lx_max, -lx_min) ** 2)
+    gain_y = intr.fy * math.sqrt(1.0 + max(ly_max, -ly_min) ** 2)
+    return gain_x, gain_y, EXTENT_MAX_SIGMA * math.sqrt(eps2d) + 1.0
+
+
+def max_reach(scales: torch.Tensor) -> torch.Tensor:
+    """``[N]`` 3D reach of each Gaussian, 3.33 times its largest scale (``scales [N, 3]``)."""
+    # the maximum of the three columns: 2x faster than amax(-1)
+    return EXTENT_MAX_SIGMA * torch.maximum(torch.maximum(scales[:, 0], scales[:, 1]), scales[:, 2])
+
+
 @torch.no_grad()
 def cull(
     means: torch.Tensor,  # [N, 3]
@@ -96,19 +111,15 @@ def cull(
     """
     R = cam_from_world[:, :3, :3].to(means.dtype)  # [B, 3, 3]
     t = cam_from_world[:, :3, 3].to(means.dtype)  # [B, 3]
-    lx_max, lx_min, ly_max, ly_min = intr.limits
-    gain_x = intr.fx * math.sqrt(1.0 + max(lx_max, -lx_min) ** 2)
-    gain_y = intr.fy * math.sqrt(1.0 + max(ly_max, -ly_min) ** 2)
+    gain_x, gain_y, slack = screen_reach_bounds(intr, eps2d)
     pose_idx, gauss_idx = [], []
-    slack = EXTENT_MAX_SIGMA * math.sqrt(eps2d) + 1.0
     half_w, half_h = 0.5 * intr.width, 0.5 * intr.height
     for start in range(0, means.shape[0], chunk):
         m_t = means[start : start + chunk].t()  # [3, n]
         # camera coordinates as three [B, n] products (contiguous, unlike the columns of [B, n, 3])
         x, y, z = (torch.addmm(t[:, i : i + 1], R[:, i], m_t) for i in range(3))
         ok = (z > near) & (z < far) & (opacities[start : start + chunk] >= ALPHA_MIN)[None]
-        s = scales[start : start + chunk]
-        reach = EXTENT_MAX_SIGMA * torch.maximum(torch.maximum(s[:, 0], s[:, 1]), s[:, 2])[None]  # [1, n]; 2x faster than amax(-1)
+        reach = max_reach(scales[start : start + chunk])[None]  # [1, n]
         # |u - W/2| < W/2 + r with u = fx x / z + cx and r = gain reach / z + slack, times z > 0
         # (no division): |fx x + (cx - W/2) z| < (W/2 + slack) z + gain reach
         ok &= x.mul_(intr.fx).add_(z, alpha=intr.cx - half_w).abs_() < z * (half_w + slack) + gain_x * reach

@@ -11,6 +11,7 @@ from lsgsfw.interfaces import Renderer
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
 from .config import TorchRendererConfig
+from .cull_index import CullIndex, build_cull_index, candidate_gaussians
 from .projection import Intrinsics, ProjectedGaussians, cull, project
 from .rasterize import rasterize
 
@@ -27,10 +28,13 @@ class TorchRenderer(Renderer):
 
     def __init__(self, cfg: Any = None) -> None:
         self.cfg = to_schema(TorchRendererConfig, cfg)
-        if self.cfg.tile_size < 0 or self.cfg.chunk_elements <= 0 or self.cfg.cull_chunk <= 0:
+        if (self.cfg.tile_size < 0 or self.cfg.chunk_elements <= 0 or self.cfg.cull_chunk <= 0
+                or self.cfg.cull_index_min_gaussians < 0 or self.cfg.cull_index_chunk <= 0):
             raise ValueError(
-                f"TorchRendererConfig: tile_size must be >= 0 (0 = automatic), chunk_elements and cull_chunk positive, got {self.cfg}"
+                "TorchRendererConfig: tile_size and cull_index_min_gaussians must be >= 0 (0 = automatic / never), "
+                f"chunk_elements, cull_chunk and cull_index_chunk positive, got {self.cfg}"
             )
+        self._cull_index: tuple[tuple, CullIndex] | None = None  # (key of the map it was built for, index)
         if self.cfg.near <= 0 or self.cfg.far <= self.cfg.near:
             raise ValueError(f"TorchRendererConfig: need 0 < near < far, got near={self.cfg.near} far={self.cfg.far}")
 
@@ -41,14 +45,25 @@ class TorchRenderer(Renderer):
             scene = scene.with_sh_degree(cfg.sh_degree)
         intr = Intrinsics(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height)
         poses = cam_from_world.to(device=scene.device, dtype=scene.dtype)
-        pose_idx, gauss_idx = cull(
-            scene.means.detach(), scene.scales.detach(), scene.opacities.detach(), poses.detach(), intr,
-            cfg.near, cfg.far, cfg.eps2d, cfg.cull_chunk,
-        )
+        means, scales, opacities = scene.means.detach(), scene.scales.detach(), scene.opacities.detach()
+        candidates = None
+        if 0 < cfg.cull_index_min_gaussians <= len(scene):
+            candidates = candidate_gaussians(self.cull_index_for(scene), poses.detach(), intr, cfg.near, cfg.far, cfg.eps2d)
+            means, scales, opacities = (t.index_select(0, candidates) for t in (means, scales, opacities))
+        pose_idx, gauss_idx = cull(means, scales, opacities, poses.detach(), intr, cfg.near, cfg.far, cfg.eps2d, cfg.cull_chunk)
+        if candidates is not None:
+            gauss_idx = candidates.index_select(0, gauss_idx)
         return project(
             scene.means, scene.quats, scene.scales, scene.opacities, scene.sh, poses, intr, pose_idx, gauss_idx,
             cfg.near, cfg.far, cfg.eps2d, cfg.antialiased,
         )
+
+    def cull_index_for(self, scene: GaussianScene) -> CullIndex:
+        """The chunk index of ``scene``'s map, kept while its means and scales are the same tensors, unchanged."""
+        key = tuple((t.data_ptr(), t._version, tuple(t.shape), t.dtype, t.device) for t in (scene.means, scene.scales))
+        if self._cull_index is None or self._cull_index[0] != key:
+            self._cull_index = (key, build_cull_index(scene.means.detach(), scene.scales.detach(), self.cfg.cull_index_chunk))
+        return self._cull_index[1]
 
     def tile_size_for(self, proj: ProjectedGaussians) -> int:
         """The configured tile size, or for 0: 4 px tiles when the median alpha >= 1/255 box of the
