@@ -119,15 +119,34 @@ def _composite_forward(coef, basis, features):
     return out, (alpha, one_minus, weight)
 
 
-def clamped_fragments(coef: torch.Tensor, log_opacities: torch.Tensor, basis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """(slot ``[n]``, pixel ``[n]``), ascending, of the fragments whose alpha is held at the 0.99
-    clamp, from the slots' coefficients ``coef [6, S]`` and log opacities ``[S]``.
+def clamped_fragments(
+    coef: torch.Tensor,  # [6, S]
+    means_local: torch.Tensor,  # [2, S] relative to the tile centre
+    conics: torch.Tensor,  # [3, S]
+    log_opacities: torch.Tensor,  # [S]
+    basis: torch.Tensor,  # [P, 6]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(slot ``[n]``, pixel ``[n]``), ascending, of the fragments whose alpha is held at the 0.99 clamp.
 
     Only Gaussians with opacity >= 0.99 can reach the clamp (the exponent peaks at log o), and
-    then only near their centre: a few slots are evaluated and a few fragments found, where a
-    dense mask over every block would cost a fifth of the backward pass.
+    then only inside the small ellipse ``sigma <= log(o / 0.99)`` (0.14 sigma for o = 1): slots
+    whose ellipse's bounding box holds no pixel centre of their tile are dropped first, the few
+    others are evaluated at every pixel. A dense mask over every block would cost a fifth of the
+    backward pass, and maps of opaque Gaussians have many candidates.
     """
     candidates = (log_opacities >= LOG_ALPHA_MAX).nonzero()[:, 0]
+    margin = log_opacities.index_select(0, candidates) - LOG_ALPHA_MAX  # sigma bound of the clamped region
+    mx, my = means_local.index_select(1, candidates)
+    a, b, c = conics.index_select(1, candidates)
+    det = a * c - b * b
+    # bounding box of d^T conic d / 2 <= margin: half sizes sqrt(2 margin cov_ii), cov = conic^-1
+    half = (2.0 * margin / det).sqrt()
+    limit = 0.5 * (math.isqrt(basis.shape[0]) - 1)  # pixel centres of a tile: -limit .. limit, step 1
+    near_x = (torch.floor(mx + 0.5 + limit) - limit).clamp(-limit, limit)  # the pixel-centre column nearest the mean
+    near_y = (torch.floor(my + 0.5 + limit) - limit).clamp(-limit, limit)
+    slack = 1e-4
+    reach = ((near_x - mx).abs() <= half * c.sqrt() + slack) & ((near_y - my).abs() <= half * a.sqrt() + slack)
+    candidates = candidates[reach]
     slot, pixel = (torch.matmul(coef.index_select(1, candidates).t(), basis.t()) >= LOG_ALPHA_MAX).nonzero(as_tuple=True)
     return candidates.index_select(0, slot), pixel
 
@@ -190,7 +209,7 @@ class CompositeBlocks(torch.autograd.Function):
         features = slots[6:]
         grad_coef = torch.empty_like(coef)
         grad_slots = torch.empty_like(slots)
-        clamp_slot, clamp_pixel = clamped_fragments(coef, slots[5], basis)
+        clamp_slot, clamp_pixel = clamped_fragments(coef, means_local, slots[2:5], slots[5], basis)
         block_starts = torch.tensor([0] + [T * K for T, K in ctx.shapes], device=coef.device).cumsum(0)
         clamp_bounds = torch.searchsorted(clamp_slot, block_starts).tolist()
         start, tile_start = 0, 0
