@@ -95,7 +95,7 @@ def _below(value: float, dtype: torch.dtype) -> float:
 
 def _composite_forward(coef, basis, features):
     """One block: ``coef [T, K, 6]``, ``features [T, K, F]`` -> (out ``[T, P, F]``, and for the
-    backward pass alpha, 1 - alpha and the weights, each ``[T, P, K]``).
+    backward pass the odds ``alpha / (1 - alpha)`` and the weights, each ``[T, P, K]``).
 
     The per-pixel work is laid out ``[T, P, K]`` (depth order last): the scans along ``K`` then run
     over contiguous memory, about 2.5x faster on CPU than along a middle dimension. Each op works
@@ -106,17 +106,16 @@ def _composite_forward(coef, basis, features):
     # floor (far below log(1/255)) keeps exp away from subnormal numbers, which are very slow on CPUs
     alpha = F.threshold(exponent.clamp_(EXPONENT_FLOOR, LOG_ALPHA_MAX).exp_(), _below(ALPHA_MIN, coef.dtype), 0.0, inplace=True)
     one_minus = torch.rsub(alpha, 1.0)
-    log_one_minus = torch.log(one_minus)
     # log transmittance after each Gaussian, by a scan in the log domain (cumprod would run into subnormals)
-    log_t_incl = torch.cumsum(log_one_minus, dim=2)
-    # transmittance before each Gaussian, exp(scan - own term), and from the early stop on (where
-    # the transmittance after the Gaussian is at or below 1e-4; it is non-increasing along K)
-    # exp(STOPPED_LOG_T - own term) < 1e-26: nothing in float32 sums, and unlike exp(-inf) or an
+    log_t_incl = torch.cumsum(torch.log(one_minus), dim=2)
+    odds = torch.div(alpha, one_minus, out=one_minus)  # alpha / (1 - alpha), also what the backward needs
+    # weight = alpha T_before = T_after alpha / (1 - alpha); from the early stop on (where the
+    # transmittance after the Gaussian is at or below 1e-4; it is non-increasing along K) T_after
+    # is exp(STOPPED_LOG_T) < 1e-26: nothing in float32 sums, and unlike exp(-inf) or an
     # underflowing exp it stays on the CPU's fast exp path (those are 30-50x slower)
-    t_used = F.threshold(log_t_incl, LOG_TRANSMITTANCE_MIN, STOPPED_LOG_T, inplace=True).sub_(log_one_minus).exp_()
-    weight = t_used.mul_(alpha)  # [T, P, K]
+    weight = F.threshold(log_t_incl, LOG_TRANSMITTANCE_MIN, STOPPED_LOG_T, inplace=True).exp_().mul_(odds)  # [T, P, K]
     out = torch.bmm(weight, features)  # [T, P, F]
-    return out, (alpha, one_minus, weight)
+    return out, (odds, weight)
 
 
 def clamped_fragments(
@@ -151,14 +150,13 @@ def clamped_fragments(
     return candidates.index_select(0, slot), pixel
 
 
-def _composite_backward(grad_out, basis, features, clamped, alpha, one_minus, weight):
+def _composite_backward(grad_out, basis, features, clamped, odds, weight):
     """One block: (grad of coef ``[T, K, 6]``, grad of features ``[T, K, F]``) from grad of out ``[T, P, F]``;
     ``clamped``: (tile, pixel, slot) indices of the block's fragments at the 0.99 alpha clamp, or None."""
     grad_features = torch.bmm(weight.transpose(1, 2), grad_out)  # [T, K, F]
     contrib = torch.bmm(grad_out, features.transpose(1, 2)).mul_(weight)  # [T, P, K]: w (f . g)
     scan = torch.cumsum(contrib, dim=2)
     minus_suffix = scan.sub_(scan[..., -1:].clone())  # -(sum over the Gaussians behind, same pixel)
-    odds = torch.div(alpha, one_minus, out=one_minus)  # alpha / (1 - alpha), in place: the block's last use of it
     # dL/dexponent = alpha dL/dalpha = w (f . g) - suffix alpha / (1 - alpha) where alpha = o exp(-sigma)
     # (between 1/255 and the 0.99 clamp); skipped fragments have alpha = w = 0 already
     d_exponent = contrib.addcmul_(minus_suffix, odds)
