@@ -5,7 +5,7 @@ touches, rows whose ellipse misses the tile's pixel centres are dropped, and the
 once by the key ``(pose, tile) * M + depth rank``.
 Compositing: the non-empty tiles are ordered by their number of Gaussians and cut into blocks of
 tiles with similar counts (little padding) and bounded size (bounded memory); each block is a dense
-``[tiles, K, pixels]`` problem; :class:`CompositeBlocks` solves all blocks in one autograd node.
+``[tiles, pixels, K]`` problem; :class:`CompositeBlocks` solves all blocks in one autograd node.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from .composite import CompositeBlocks, tile_basis
-from .sorting import argsort_distinct, depth_order
 from .projection import ProjectedGaussians
+from .sorting import argsort_distinct, depth_order
 
 PADDING_RATIO = 0.7  # a block's tiles hold at least this fraction of its largest tile's Gaussians
 
