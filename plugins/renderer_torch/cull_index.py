@@ -30,6 +30,7 @@ class CullIndex:
         centres: ``[C, 3]`` chunk bounding-sphere centres (world).
         radius: ``[C]`` largest distance of a member's centre from the chunk centre.
         reach: ``[C]`` largest 3D reach of a member (3.33 x its largest scale).
+        unbounded: ``[C]`` chunks with a non-finite member: always tested member by member.
         num_gaussians: ``N``.
     """
 
@@ -37,6 +38,7 @@ class CullIndex:
     centres: torch.Tensor
     radius: torch.Tensor
     reach: torch.Tensor
+    unbounded: torch.Tensor
     num_gaussians: int
 
 
@@ -73,7 +75,8 @@ def build_cull_index(means: torch.Tensor, scales: torch.Tensor, chunk_size: int)
     centres = 0.5 * (points.amin(1) + points.amax(1))
     radius = (points - centres[:, None]).norm(dim=-1).amax(1)
     reach = max_reach(scales)[geometry].amax(1)
-    return CullIndex(members, centres, radius, reach, n)
+    unbounded = ~(torch.isfinite(radius) & torch.isfinite(reach) & torch.isfinite(centres).all(-1))
+    return CullIndex(members, centres, radius, reach, unbounded, n)
 
 
 @torch.no_grad()
@@ -101,5 +104,5 @@ def candidate_gaussians(
         offset = centre - half
         lipschitz = math.hypot(focal, offset) + half + slack
         ok &= (u * focal + offset * z).abs() - (half + slack) * z < gain * reach + lipschitz * rho
-    members = index.members[ok.any(0)].reshape(-1)
+    members = index.members[ok.any(0) | index.unbounded].reshape(-1)
     return sort_distinct(members[members < index.num_gaussians])

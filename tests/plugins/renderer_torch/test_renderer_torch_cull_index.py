@@ -82,3 +82,15 @@ def test_index_is_rebuilt_when_the_map_changes():
     fresh = TorchRenderer({"cull_index_min_gaussians": 0})
     pose = poses()[:1]
     assert torch.equal(renderer.project(scene, CAMERA, pose).gaussian_index, fresh.project(scene, CAMERA, pose).gaussian_index)
+
+
+def test_a_non_finite_gaussian_does_not_hide_its_chunk():
+    scene = wide_scene(3000, seed=9)
+    with torch.no_grad():
+        scene.means[10] = float("nan")
+        scene.scales[20] = float("inf")
+    with_index = TorchRenderer({"cull_index_min_gaussians": 1, "cull_index_chunk": 64})
+    without = TorchRenderer({"cull_index_min_gaussians": 0})
+    for pose in poses():
+        a, b = with_index.project(scene, CAMERA, pose[None]), without.project(scene, CAMERA, pose[None])
+        assert torch.equal(a.gaussian_index, b.gaussian_index)
