@@ -17,7 +17,7 @@ import torch
 
 from .composite import CompositeBlocks, tile_basis
 from .projection import ProjectedGaussians
-from .sorting import argsort_distinct, depth_order
+from .sorting import depth_order, stable_argsort_small
 
 PADDING_RATIO = 0.7  # a block's tiles hold at least this fraction of its largest tile's Gaussians
 
@@ -71,9 +71,8 @@ def _ellipse_touches_tile(rows: torch.Tensor, x0: torch.Tensor, y0: torch.Tensor
 def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int) -> TileIntersections:
     """Duplicate each projected Gaussian per touched tile and sort by (pose, tile, depth).
 
-    The Gaussians are first put in depth order, so that a pair's key is ``tile * M + rank`` with
-    the rank its row in that order; boxes of one tile need no ellipse test (a slot whose alpha is
-    0 everywhere costs less than the test), the others are expanded per tile and tested.
+    The Gaussians are first put in depth order and their boxes expanded in that order, so that
+    after the ellipse test one stable sort by tile leaves each tile's list front to back.
     """
     tiles_x = (width + tile_size - 1) // tile_size
     tiles_y = (height + tile_size - 1) // tile_size
@@ -94,40 +93,31 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     nx = x1 // tile_size - tx0 + 1
     counts = nx * (y1 // tile_size - ty0 + 1)  # [M] tiles per box
     base_tile = proj.pose_index.index_select(0, by_depth) * (tiles_x * tiles_y) + ty0 * tiles_x + tx0
-    single = counts == 1
-    rank_single = single.nonzero()[:, 0]
-    rank_multi = (~single).nonzero()[:, 0]
-    keys = [base_tile[rank_single] * m + rank_single]
-    if len(rank_multi):
-        a, b, c = proj.conics.detach().t().index_select(1, by_depth[rank_multi])
-        limit = torch.log(255.0 * proj.opacities.detach().index_select(0, by_depth[rank_multi]))  # sigma <= limit: alpha >= 1/255
-        box_counts = counts[rank_multi]
-        num_rows = int(box_counts.sum())
-        # every per-row quantity as a row of one float matrix [14, R] (contiguous rows, one
-        # repeat for all); the integers in it are exact below 2^24
-        exact = max(num_rows, m, (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1)) < 2**24
-        fd = torch.float32 if exact else torch.float64
-        first = torch.cumsum(box_counts, 0) - box_counts
-        per_box = torch.stack([
-            mean[0, rank_multi].to(fd), mean[1, rank_multi].to(fd), 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit,
-            first.to(fd), nx[rank_multi].to(fd), tx0[rank_multi].to(fd), ty0[rank_multi].to(fd),
-            base_tile[rank_multi].to(fd), rank_multi.to(fd),
-        ])
-        rows = torch.repeat_interleave(per_box, box_counts, dim=1, output_size=num_rows)
-        first_r, nx_r, tx0_r, ty0_r, base_r, rank_r = rows[8:]
-        local = torch.arange(num_rows, dtype=fd, device=device).sub_(first_r)  # index inside the box, row-major
-        row_in_box = torch.floor(local / nx_r)  # exact: local < nx ny is a small integer
-        col_in_box = local.sub_(row_in_box * nx_r)
-        touches = _ellipse_touches_tile(
-            rows[:8], (tx0_r + col_in_box).mul_(tile_size), (ty0_r + row_in_box).mul_(tile_size), tile_size
-        ).nonzero()[:, 0]
-        tile = row_in_box.mul_(tiles_x).add_(col_in_box).add_(base_r).index_select(0, touches).long()
-        keys.append(tile * m + rank_r.index_select(0, touches).long())
-    key = torch.cat(keys)
-    if (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1) * m < 2**31:
-        key = key.int()  # 32-bit keys sort about twice as fast for large R
-    key = key.index_select(0, argsort_distinct(key))
-    tile, rank = key.div(m, rounding_mode="floor").long(), key.remainder(m).long()
+    a, b, c = proj.conics.detach().t().index_select(1, by_depth)
+    limit = torch.log(255.0 * proj.opacities.detach().index_select(0, by_depth))  # sigma <= limit: alpha >= 1/255
+    num_rows = int(counts.sum())
+    num_tiles = (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1)
+    # every per-row quantity as a row of one float matrix [14, R] (contiguous rows, one repeat
+    # for all); the integers in it are exact below 2^24
+    fd = torch.float32 if max(num_rows, m, num_tiles) < 2**24 else torch.float64
+    first = torch.cumsum(counts, 0) - counts
+    per_box = torch.stack([
+        mean[0].to(fd), mean[1].to(fd), 0.5 * a, b, 0.5 * c, -b / c, -b / a, limit,
+        first.to(fd), nx.to(fd), tx0.to(fd), ty0.to(fd), base_tile.to(fd), torch.arange(m, dtype=fd, device=device),
+    ])
+    rows = torch.repeat_interleave(per_box, counts, dim=1, output_size=num_rows)  # boxes in depth order
+    first_r, nx_r, tx0_r, ty0_r, base_r, rank_r = rows[8:]
+    local = torch.arange(num_rows, dtype=fd, device=device).sub_(first_r)  # index inside the box, row-major
+    row_in_box = torch.floor(local / nx_r)  # exact: local < nx ny is a small integer
+    col_in_box = local.sub_(row_in_box * nx_r)
+    touches = _ellipse_touches_tile(
+        rows[:8], (tx0_r + col_in_box).mul_(tile_size), (ty0_r + row_in_box).mul_(tile_size), tile_size
+    ).nonzero()[:, 0]
+    tile = row_in_box.mul_(tiles_x).add_(col_in_box).add_(base_r).index_select(0, touches)
+    rank = rank_r.index_select(0, touches)
+    # the rows are in depth order, so a stable sort by tile alone gives (tile, depth) order
+    order = stable_argsort_small(tile, num_tiles)
+    tile, rank = tile.index_select(0, order).long(), rank.index_select(0, order).long()
     return TileIntersections(tile, by_depth.index_select(0, rank), tiles_x, tiles_y)
 
 

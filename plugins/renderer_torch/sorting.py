@@ -24,6 +24,17 @@ def sort_distinct(values: torch.Tensor) -> torch.Tensor:
     return torch.sort(values).values
 
 
+def stable_argsort_small(values: torch.Tensor, bound: int) -> torch.Tensor:
+    """``[n]`` long stable ascending order of the non-negative integers ``values [n]`` (any dtype
+    holding them exactly), all below ``bound``. Below 2^15 on CPU: numpy's radix sort of 16-bit
+    integers (linear time, ~10x ``torch.argsort`` for 10^5 values); else a sort of the distinct
+    keys ``value * n + position``."""
+    n = values.shape[0]
+    if values.device.type == "cpu" and bound <= 2**15:
+        return torch.from_numpy(np.argsort(values.to(torch.int16).numpy(), kind="stable").astype(np.int64))
+    return argsort_distinct(values.to(torch.int64) * n + torch.arange(n, device=values.device))
+
+
 def depth_order(depths: torch.Tensor) -> torch.Tensor:
     """``[M]`` the stable ascending order of the positive ``depths`` ``[M]`` (ties keep index order)."""
     m = depths.shape[0]

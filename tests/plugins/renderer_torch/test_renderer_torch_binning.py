@@ -7,7 +7,7 @@ import torch
 
 from lsgsfw_plugins.renderer_torch.projection import ProjectedGaussians
 from lsgsfw_plugins.renderer_torch.rasterize import _ellipse_touches_tile, bin_tiles
-from lsgsfw_plugins.renderer_torch.sorting import argsort_distinct, depth_order, sort_distinct
+from lsgsfw_plugins.renderer_torch.sorting import argsort_distinct, depth_order, sort_distinct, stable_argsort_small
 
 ALPHA_MIN = 1.0 / 255.0
 
@@ -103,3 +103,11 @@ def test_argsort_distinct_sorts(dtype):
     assert order.dtype == torch.long
     assert torch.equal(keys[order], torch.sort(keys).values)
     assert torch.equal(sort_distinct(keys), torch.sort(keys).values)
+
+
+@pytest.mark.parametrize("bound", [300, 2**15, 2**20])  # the radix path (16-bit) and the distinct-key path
+def test_stable_argsort_small_is_the_stable_sort(bound):
+    values = torch.randint(0, bound, (20_000,)).float()  # many repeats: stability matters
+    order = stable_argsort_small(values, bound)
+    assert order.dtype == torch.long
+    assert torch.equal(order, torch.argsort(values, stable=True))
