@@ -68,7 +68,7 @@ class TorchRenderer(Renderer):
     def tile_size_for(self, proj: ProjectedGaussians) -> int:
         """The configured tile size, or for 0: 4 px tiles when the median alpha >= 1/255 box of the
         Gaussians is under 11 px across, else 8 (measured crossover of forward+backward on the
-        benchmark scene: 4 px tiles 8 % faster at 8 px across, 4 % slower at 15 px; ``benchmarks/render.py``)."""
+        benchmark scene: 4 px tiles 8 % faster at 8 px across, 4 % at 12 px, 6 % slower at 16 px)."""
         if self.cfg.tile_size > 0:
             return self.cfg.tile_size
         if len(proj) == 0:
