@@ -188,8 +188,7 @@ def project(
             & (v + ext[1] >= 0.5) & (v - ext[1] <= intr.height - 0.5)
         )
         keep = visible.nonzero()[:, 0]
-    world_rotations = cam_from_world[:, :3, :3]
-    centers = -(world_rotations.transpose(1, 2) @ cam_from_world[:, :3, 3:])[..., 0]  # [B, 3] camera centres
+    centers = -(cam_from_world[:, :3, :3].transpose(1, 2) @ cam_from_world[:, :3, 3:])[..., 0]  # [B, 3] camera centres
     kept_gaussians, kept_poses = gaussian_index[keep], pose_index[keep]
     view_dirs = mean.index_select(1, keep) - centers.t().index_select(1, kept_poses)  # [3, K]
     colors = ShColorRows.apply(sh.index_select(0, kept_gaussians), view_dirs)  # [3, K]

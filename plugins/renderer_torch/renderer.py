@@ -34,9 +34,9 @@ class TorchRenderer(Renderer):
                 "TorchRendererConfig: tile_size and cull_index_min_gaussians must be >= 0 (0 = automatic / never), "
                 f"chunk_elements, cull_chunk and cull_index_chunk positive, got {self.cfg}"
             )
-        self._cull_index: tuple[tuple, CullIndex] | None = None  # (key of the map it was built for, index)
         if self.cfg.near <= 0 or self.cfg.far <= self.cfg.near:
             raise ValueError(f"TorchRendererConfig: need 0 < near < far, got near={self.cfg.near} far={self.cfg.far}")
+        self._cull_index: tuple[tuple, CullIndex] | None = None  # (key of the map it was built for, index)
 
     def project(self, scene: GaussianScene, camera: Camera, cam_from_world: torch.Tensor) -> ProjectedGaussians:
         """Culling and projection of ``scene`` for poses ``[B, 4, 4]`` (the first half of :meth:`render`)."""
