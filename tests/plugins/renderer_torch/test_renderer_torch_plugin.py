@@ -36,3 +36,6 @@ def test_defaults_and_bad_values():
         TorchRenderer({"near": 0.0})
     with pytest.raises(ValueError, match="tile_size"):
         TorchRenderer({"tile_size": -1})
+    for bad in ({"cull_index_chunk": 0}, {"cull_index_min_gaussians": -1}, {"chunk_elements": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            TorchRenderer(bad)
