@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .projection import Intrinsics, max_reach, screen_reach_bounds
+from .projection import Intrinsics, camera_rows, max_reach, screen_reach_bounds, within_screen_band
 from .sorting import argsort_distinct, sort_distinct
 
 MORTON_BITS = 10  # per axis: a 1024^3 grid over the map's bounding box
@@ -92,17 +92,12 @@ def candidate_gaussians(
     ``R`` can hold such a Gaussian only if its centre passes the test with ``gain R + L rho``
     and the depth range widened by ``rho``.
     """
-    dtype = index.centres.dtype
-    R = cam_from_world[:, :3, :3].to(dtype)
-    t = cam_from_world[:, :3, 3].to(dtype)
-    c_t = index.centres.t()
-    x, y, z = (torch.addmm(t[:, i : i + 1], R[:, i], c_t) for i in range(3))  # [B, C]
+    x, y, z = camera_rows(index.centres, cam_from_world)  # [B, C]
     gain_x, gain_y, slack = screen_reach_bounds(intr, eps2d)
     rho, reach = index.radius[None], index.reach[None]
     ok = (z - rho < far) & (z + rho > near)
-    for u, focal, centre, half, gain in ((x, intr.fx, intr.cx, 0.5 * intr.width, gain_x), (y, intr.fy, intr.cy, 0.5 * intr.height, gain_y)):
-        offset = centre - half
-        lipschitz = math.hypot(focal, offset) + half + slack
-        ok &= (u * focal + offset * z).abs() - (half + slack) * z < gain * reach + lipschitz * rho
+    for u, focal, principal, size, gain in ((x, intr.fx, intr.cx, intr.width, gain_x), (y, intr.fy, intr.cy, intr.height, gain_y)):
+        lipschitz = math.hypot(focal, principal - 0.5 * size) + 0.5 * size + slack
+        ok &= within_screen_band(u, z, focal, principal, size, slack, gain * reach + lipschitz * rho)
     members = index.members[ok.any(0) | index.unbounded].reshape(-1)
     return sort_distinct(members[members < index.num_gaussians])

@@ -91,6 +91,25 @@ def max_reach(scales: torch.Tensor) -> torch.Tensor:
     return EXTENT_MAX_SIGMA * torch.maximum(torch.maximum(scales[:, 0], scales[:, 1]), scales[:, 2])
 
 
+def camera_rows(points: torch.Tensor, cam_from_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Camera coordinates x, y, z ``[B, n]`` of ``points [n, 3]`` under the poses ``[B, 4, 4]``, as
+    three products (contiguous rows, unlike the columns of ``[B, n, 3]``)."""
+    R = cam_from_world[:, :3, :3].to(points.dtype)
+    t = cam_from_world[:, :3, 3].to(points.dtype)
+    points_t = points.t()
+    return tuple(torch.addmm(t[:, i : i + 1], R[:, i], points_t) for i in range(3))
+
+
+def within_screen_band(
+    u: torch.Tensor, z: torch.Tensor, focal: float, principal: float, size: int, slack: float, allowance: torch.Tensor
+) -> torch.Tensor:
+    """``|focal u + (principal - size/2) z| < (size/2 + slack) z + allowance``: the projection of a
+    point at camera coordinate ``u`` (x or y) and depth ``z > 0`` lies within ``slack + allowance / z``
+    pixels of the image along that axis (no division). Overwrites ``u``."""
+    half = 0.5 * size
+    return u.mul_(focal).add_(z, alpha=principal - half).abs_() < z * (half + slack) + allowance
+
+
 @torch.no_grad()
 def cull(
     means: torch.Tensor,  # [N, 3]
@@ -109,21 +128,15 @@ def cull(
     ``|J_row| <= f / z * sqrt(1 + lim^2)``, so pairs whose centre is farther than that outside the
     image cannot touch it.
     """
-    R = cam_from_world[:, :3, :3].to(means.dtype)  # [B, 3, 3]
-    t = cam_from_world[:, :3, 3].to(means.dtype)  # [B, 3]
     gain_x, gain_y, slack = screen_reach_bounds(intr, eps2d)
     pose_idx, gauss_idx = [], []
-    half_w, half_h = 0.5 * intr.width, 0.5 * intr.height
     for start in range(0, means.shape[0], chunk):
-        m_t = means[start : start + chunk].t()  # [3, n]
-        # camera coordinates as three [B, n] products (contiguous, unlike the columns of [B, n, 3])
-        x, y, z = (torch.addmm(t[:, i : i + 1], R[:, i], m_t) for i in range(3))
+        x, y, z = camera_rows(means[start : start + chunk], cam_from_world)
         ok = (z > near) & (z < far) & (opacities[start : start + chunk] >= ALPHA_MIN)[None]
         reach = max_reach(scales[start : start + chunk])[None]  # [1, n]
         # |u - W/2| < W/2 + r with u = fx x / z + cx and r = gain reach / z + slack, times z > 0
-        # (no division): |fx x + (cx - W/2) z| < (W/2 + slack) z + gain reach
-        ok &= x.mul_(intr.fx).add_(z, alpha=intr.cx - half_w).abs_() < z * (half_w + slack) + gain_x * reach
-        ok &= y.mul_(intr.fy).add_(z, alpha=intr.cy - half_h).abs_() < z * (half_h + slack) + gain_y * reach
+        ok &= within_screen_band(x, z, intr.fx, intr.cx, intr.width, slack, gain_x * reach)
+        ok &= within_screen_band(y, z, intr.fy, intr.cy, intr.height, slack, gain_y * reach)
         b, n = ok.nonzero(as_tuple=True)
         pose_idx.append(b)
         gauss_idx.append(n + start)
