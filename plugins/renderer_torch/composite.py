@@ -22,6 +22,7 @@ with the suffix sum as a reverse cumulative sum along ``K``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -88,6 +89,7 @@ def exponent_coefficients_backward(
     ], out=out)
 
 
+@functools.lru_cache(maxsize=None)
 def _below(value: float, dtype: torch.dtype) -> float:
     """The largest ``dtype`` number below ``value``: ``threshold(x, _below(v), 0)`` keeps ``x >= v``."""
     return torch.nextafter(torch.tensor(value, dtype=dtype), torch.tensor(0.0, dtype=dtype)).item()
