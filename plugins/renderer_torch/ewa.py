@@ -145,7 +145,8 @@ class ProjectRows(torch.autograd.Function):
             d_scales = (d_Mq * rot).sum(0)
             d_quats = _quat_backward(quats, d_Mq * scales[None])
         # T0 = fx r (W0 - ux W2), T1 = fy r (W1 - uy W2)
-        W0, W1, W2 = rotations.unflatten(0, (3, 3))
+        W = rotations.unflatten(0, (3, 3))
+        W0, W1, W2 = W
         dT0, dT1 = d_T
         fr, gr = fx * r, fy * r
         d_W = torch.stack([fr * dT0, gr * dT1, -(fr * ux) * dT0 - (gr * uy) * dT1])  # [3, 3, M]
@@ -161,7 +162,7 @@ class ProjectRows(torch.autograd.Function):
         d_r = d_r + x * d_ux + y * d_uy
         d_z = torch.where(in_depth, g_depths - r * r * d_r, torch.zeros_like(d_r))
         d_p = torch.stack([r * d_ux, r * d_uy, d_z]) * in_depth.to(p.dtype)  # [3, M]
-        d_means = (rotations.unflatten(0, (3, 3)) * d_p[:, None]).sum(0) if ctx.needs_input_grad[0] else None
+        d_means = (W * d_p[:, None]).sum(0) if ctx.needs_input_grad[0] else None
         d_W = d_W + d_p[:, None] * means[None]
         return d_means, d_quats, d_scales, d_opacities, d_W.flatten(0, 1), d_p, None, None, None, None, None, None
 
