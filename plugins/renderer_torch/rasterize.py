@@ -68,7 +68,7 @@ def _ellipse_touches_tile(rows: torch.Tensor, x0: torch.Tensor, y0: torch.Tensor
 
 
 @torch.no_grad()
-def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int) -> TileIntersections:
+def bin_tiles(proj: ProjectedGaussians, num_poses: int, width: int, height: int, tile_size: int) -> TileIntersections:
     """Duplicate each projected Gaussian per touched tile and sort by (pose, tile, depth).
 
     The Gaussians are first put in depth order and their boxes expanded in that order, so that
@@ -96,7 +96,7 @@ def bin_tiles(proj: ProjectedGaussians, width: int, height: int, tile_size: int)
     a, b, c = proj.conics.detach().t().index_select(1, by_depth)
     limit = torch.log(255.0 * proj.opacities.detach().index_select(0, by_depth))  # sigma <= limit: alpha >= 1/255
     num_rows = int(counts.sum())
-    num_tiles = (tiles_x * tiles_y) * (int(proj.pose_index.max()) + 1)
+    num_tiles = num_poses * tiles_x * tiles_y
     # every per-row quantity as a row of one float matrix [14, R] (contiguous rows, one repeat
     # for all); the integers in it are exact below 2^24
     fd = torch.float32 if max(num_rows, m, num_tiles) < 2**24 else torch.float64
@@ -146,7 +146,7 @@ def rasterize(
     chunk_elements: int,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Composite front to back: rgb ``[B, H, W, 3]``, expected depth ``[B, H, W]``, alpha ``[B, H, W]``."""
-    isect = bin_tiles(proj, width, height, tile_size)
+    isect = bin_tiles(proj, num_poses, width, height, tile_size)
     tiles_x, tiles_y = isect.tiles_x, isect.tiles_y
     num_tiles = num_poses * tiles_x * tiles_y
     P = tile_size * tile_size

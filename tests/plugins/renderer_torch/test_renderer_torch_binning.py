@@ -71,7 +71,7 @@ def test_ellipse_tile_test_is_conservative_and_tight(tile_size):
 def test_bin_tiles_lists_every_touching_gaussian_in_depth_order():
     proj = random_ellipses(300, seed=3)
     width, height, tile_size = 40, 37, 8  # not a tile multiple
-    isect = bin_tiles(proj, width, height, tile_size)
+    isect = bin_tiles(proj, 1, width, height, tile_size)
     limit = torch.log(255.0 * proj.opacities)
     ys, xs = torch.meshgrid(torch.arange(height) + 0.5, torch.arange(width) + 0.5, indexing="ij")
     sigma = sigma_at(proj, xs, ys)  # [M, H, W]
