@@ -86,6 +86,10 @@ class Registry:
                 + (f". Plugins not loaded: {unavailable}" if unavailable else "")
             ) from None
 
+    def default_config(self, kind: str, name: str) -> Any:
+        """An instance of the schema of ``kind/name`` with its defaults (its YAML option may set others)."""
+        return self.get(kind, name).schema()
+
     def create(self, kind: str, cfg: Any) -> Any:
         """Build the component selected by ``cfg.name`` and check it implements its interface."""
         entry = self.get(kind, cfg.name)

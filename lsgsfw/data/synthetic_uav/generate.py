@@ -38,6 +38,7 @@ from .presets import GENERATOR_VERSION, SyntheticUAVParams
 META_FILE = "synthetic_meta.json"
 RENDER_BATCH = 4  # poses per render call (amortises the renderer's per-call work)
 BADNESS_VISIBLE = 0.2  # a pixel counts as "badly reconstructed" above this rendered badness
+DEFAULT_RENDERER = "torch"  # the renderer the cached datasets were made with
 
 
 def frame_name(index: int, is_query: bool) -> str:
@@ -59,9 +60,12 @@ def scene_bounds(params: SyntheticUAVParams, camera: Camera, cam_from_world: tor
 
 
 def _default_renderer() -> Renderer:
-    from lsgsfw_plugins.renderer_torch import TorchRenderer
+    """The ``torch`` renderer with default options, built through the registry: the core imports
+    no plugin, so ``$LSGSFW_DISABLE_PLUGINS`` and third-party renderers apply here too."""
+    from ...plugin import get_registry
 
-    return TorchRenderer()
+    registry = get_registry()
+    return registry.create("renderer", registry.default_config("renderer", DEFAULT_RENDERER))
 
 
 @contextlib.contextmanager
