@@ -638,6 +638,15 @@ def surfels_to_scene(batch: SurfelBatch, colours: np.ndarray) -> GaussianScene:
     ).to(dtype=torch.float32)
 
 
+def terrain_height(x: np.ndarray, y: np.ndarray, params: SyntheticUAVParams) -> np.ndarray:
+    """Height ``[n]`` of the hills at ``x, y`` ``[n]``: fractal noise within +- terrain_amplitude.
+
+    Everything on the ground is lifted by the height at its own position: walls lean by the
+    local slope (a few per cent for gentle hills), which keeps the scene one consistent surface.
+    """
+    return 2.0 * params.terrain_amplitude * fbm(x, y, 1.0 / params.terrain_wavelength, octaves=3, seed=params.seed + 7919)
+
+
 def build_city(params: SyntheticUAVParams, bounds: tuple[float, float, float, float], rng: np.random.Generator) -> City:
     """Lay out and sample the city inside ``bounds``; about ``params.num_gaussians`` Gaussians."""
     layout = plan_city(params, bounds, rng)
@@ -648,5 +657,7 @@ def build_city(params: SyntheticUAVParams, bounds: tuple[float, float, float, fl
     batches += _cars(layout, spacing, rng)
     batches += _tree_surfaces(layout, spacing, rng)
     surfels = SurfelBatch.concat(batches)
+    if params.terrain_amplitude > 0:
+        surfels.means[:, 2] += terrain_height(surfels.means[:, 0], surfels.means[:, 1], params)
     colours = shade(surfels, layout, sun_direction(params))
     return City(surfels_to_scene(surfels, colours), surfels.labels, layout, spacing)

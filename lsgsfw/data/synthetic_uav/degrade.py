@@ -190,11 +190,14 @@ def photometric_variation(image: np.ndarray, params: SyntheticUAVParams, rng: np
     h, w, _ = image.shape
     exposure = float(math.exp(rng.uniform(math.log(params.exposure_min), math.log(params.exposure_max))))
     gamma = float(rng.uniform(params.gamma_min, params.gamma_max))
-    balance = np.exp(rng.normal(0.0, 0.03, 3))
+    balance = np.exp(rng.normal(0.0, params.white_balance_std, 3))
     vignetting = float(rng.uniform(0.0, 0.25))
     ys, xs = np.meshgrid((np.arange(h) + 0.5) / h - 0.5, (np.arange(w) + 0.5) / w - 0.5, indexing="ij")
     falloff = 1.0 - vignetting * (xs * xs + ys * ys) / 0.5  # [H, W]; corners darker by `vignetting`
     out = np.clip(image * exposure * balance[None, None, :] * falloff[..., None], 0.0, 1.0) ** gamma
+    if params.haze_max > 0:  # drawn only then, so that presets without haze keep their random stream
+        haze = float(rng.uniform(0.0, params.haze_max))
+        out = (1.0 - haze) * out + haze * np.array([0.78, 0.8, 0.84])
     out = out + rng.normal(0.0, params.sensor_noise, out.shape)
     quality = int(rng.integers(params.jpeg_quality_min, params.jpeg_quality_max + 1))
     change = PhotometricChange(exposure, gamma, balance.tolist(), vignetting, params.sensor_noise, quality)

@@ -55,16 +55,21 @@ def _lawnmower_nominal(params: SyntheticUAVParams, camera: Camera) -> list[tuple
     strip_spacing = (1.0 - params.side_overlap) * footprint_across
     strips = params.num_strips
     per_strip = [params.num_frames // strips + (1 if j < params.num_frames % strips else 0) for j in range(strips)]
-    look_back = params.altitude * math.tan(tilt)  # the view centre, not the drone, follows the strip line
+    odd_tilt = math.radians(params.odd_strip_tilt_deg) if params.odd_strip_tilt_deg >= 0 else tilt
     frames = []
     for j, count in enumerate(per_strip):
         offsets = (np.arange(count) - (count - 1) / 2) * spacing
+        strip_tilt = odd_tilt if j % 2 == 1 else tilt
+        strip_heading, strip_along = heading, along
         if j % 2 == 1:
             offsets = offsets[::-1]  # serpentine: consecutive strips fly in opposite directions
+            if params.alternate_heading:  # the camera turns with the drone
+                strip_heading, strip_along = heading + math.pi, -along
+        look_back = params.altitude * math.tan(strip_tilt)  # the view centre, not the drone, follows the strip line
         across_offset = (j - (strips - 1) / 2) * strip_spacing
         for s in offsets:
-            centre = s * along + across_offset * across - look_back * along + np.array([0.0, 0.0, params.altitude])
-            frames.append((centre, heading, tilt))
+            centre = s * along + across_offset * across - look_back * strip_along + np.array([0.0, 0.0, params.altitude])
+            frames.append((centre, strip_heading, strip_tilt))
     return frames
 
 
@@ -88,7 +93,10 @@ def plan_flight(params: SyntheticUAVParams, rng: np.random.Generator) -> torch.T
     camera = flight_camera(params)
     nominal = _lawnmower_nominal(params, camera) if params.pattern == "lawnmower" else _orbit_nominal(params)
     poses = []
-    for centre, heading, tilt in nominal:
+    for index, (centre, heading, tilt) in enumerate(nominal):
+        if index % params.query_every == params.query_offset:  # a query: taken on the second flight
+            heading += math.radians(params.query_heading_offset_deg)
+            centre = centre + np.array([0.0, 0.0, params.query_altitude_offset])
         heading += math.radians(params.yaw_jitter_deg) * rng.standard_normal()
         tilt = abs(tilt + math.radians(params.tilt_jitter_deg) * rng.standard_normal())
         rotation = _tilted_rotation(heading, tilt)

@@ -39,12 +39,16 @@ class SyntheticUAVParams:
     sun_elevation_deg: float = 50.0
     wall_density: float = 0.7  # Gaussians per m^2 of wall relative to the ground (walls are seen obliquely)
     margin: float = 4.0  # ground beyond the flight's footprint
+    terrain_amplitude: float = 0.0  # hills: ground (and everything on it) raised by up to +- this
+    terrain_wavelength: float = 150.0  # horizontal size of the hills
 
     # --- flight ---
     pattern: str = "lawnmower"  # lawnmower | orbit
     altitude: float = 45.0  # above ground
     tilt_deg: float = 15.0  # camera pitch away from nadir (0: nadir), towards the heading
     heading_deg: float = 90.0  # world direction (from +x towards +y) that is "up" in the images
+    alternate_heading: bool = False  # lawnmower: the camera turns with the drone (odd strips +180 deg)
+    odd_strip_tilt_deg: float = -1.0  # lawnmower: tilt of the odd strips (< 0: tilt_deg for all)
     num_frames: int = 42
     num_strips: int = 3  # lawnmower strips (orbit: ignored)
     forward_overlap: float = 0.8  # between consecutive frames along a strip
@@ -59,6 +63,9 @@ class SyntheticUAVParams:
     tilt_jitter_deg: float = 1.5
     position_jitter: float = 0.6  # horizontal
     altitude_jitter: float = 1.0
+    # Queries from a second flight: every query frame turned about the vertical and raised.
+    query_heading_offset_deg: float = 0.0
+    query_altitude_offset: float = 0.0
 
     # --- split (the loader uses the same rule: names sorted, every `query_every`-th is a query) ---
     query_every: int = 3
@@ -82,6 +89,8 @@ class SyntheticUAVParams:
     gamma_min: float = 0.85
     gamma_max: float = 1.18
     sensor_noise: float = 0.015  # std of additive Gaussian noise
+    white_balance_std: float = 0.03  # log-std of the per-channel gains
+    haze_max: float = 0.0  # "other day": up to this share of the image blended towards a bright haze
     jpeg_quality_min: int = 70
     jpeg_quality_max: int = 92
     challenging_fraction: float = 0.3  # of the queries: those that see most of the bad regions
@@ -108,6 +117,9 @@ class SyntheticUAVParams:
             (self.pattern in ("lawnmower", "orbit"), f"pattern must be 'lawnmower' or 'orbit', got {self.pattern!r}"),
             (self.num_strips >= 1, "num_strips must be >= 1"),
             (0.0 <= self.tilt_deg < 60.0, "tilt_deg must be in [0, 60)"),
+            (self.odd_strip_tilt_deg < 60.0, "odd_strip_tilt_deg must be < 60"),
+            (0.0 <= self.terrain_amplitude < 0.5 * self.altitude and self.terrain_wavelength > 0, "terrain_amplitude must be in [0, altitude / 2)"),
+            (0.0 <= self.haze_max < 1.0 and self.white_balance_std >= 0.0, "haze_max must be in [0, 1), white_balance_std >= 0"),
             (self.altitude > self.min_building_height + 5.0, "altitude must clear the buildings by > 5 m"),
             (0.0 < self.forward_overlap < 1.0 and 0.0 <= self.side_overlap < 1.0, "overlaps must be in [0, 1)"),
             (self.image_width >= 16 and self.image_height >= 16, "image size must be >= 16 px"),
@@ -118,7 +130,7 @@ class SyntheticUAVParams:
             (1 <= self.jpeg_quality_min <= self.jpeg_quality_max <= 100, "jpeg qualities must be ordered within 1..100"),
         ]
         focal = self.focal_px if self.focal_px > 0 else 0.5 * self.image_width / math.tan(math.radians(self.fov_deg) / 2)
-        top_ray_deg = self.tilt_deg + 3 * self.tilt_jitter_deg + math.degrees(math.atan(0.5 * self.image_height / focal))
+        top_ray_deg = max(self.tilt_deg, self.odd_strip_tilt_deg) + 3 * self.tilt_jitter_deg + math.degrees(math.atan(0.5 * self.image_height / focal))
         checks.append((top_ray_deg < 80.0, f"tilt_deg {self.tilt_deg} with this field of view sees (nearly) the horizon; lower the tilt"))
         for ok, message in checks:
             if not ok:
@@ -155,6 +167,74 @@ PRESETS: dict[str, SyntheticUAVParams] = {
         bad_region_radius=15.0,
     ),
 }
+
+
+# --- the survey family: what real UAV surveys vary, beyond the one city of `small` -----------------
+# Shared by every survey preset: a large survey map that a real reconstruction gets wrong in the
+# usual ways (a quarter of the Gaussians missing, big blurred discs, floaters, colour jitter), and
+# queries taken on another day with another camera pipeline.
+_SURVEY = SyntheticUAVParams(
+    num_gaussians=150_000,
+    yaw_jitter_deg=10.0,
+    tilt_jitter_deg=1.4,  # roll / pitch sigma 0.7 deg
+    position_jitter=1.5,
+    altitude_jitter=2.0,
+    alternate_heading=True,
+    drop_fraction=0.25,
+    num_bad_regions=3,
+    bad_region_radius=25.0,
+    floater_fraction=0.013,
+    colour_noise=0.04,
+    exposure_min=0.6,
+    exposure_max=1.5,
+    white_balance_std=0.06,
+    jpeg_quality_min=85,
+    jpeg_quality_max=85,
+)
+
+SURVEY_PRESETS: dict[str, SyntheticUAVParams] = {
+    # Gently hilly fields with sparse buildings; strips alternately nadir and 25 deg oblique.
+    "survey_hills": _SURVEY.replace(
+        altitude=90.0, terrain_amplitude=5.0, block_size=70.0, road_width=9.0, max_building_height=14.0,
+        park_probability=0.6, parking_probability=0.15, trees_per_100m2=0.25, car_density=0.3,
+        tilt_deg=0.0, odd_strip_tilt_deg=25.0, focal_px=300.0, num_strips=4, num_frames=36,
+        frame_spacing=25.0, side_overlap=0.7,
+    ),
+    # A dense city flown low with a wide lens, nadir.
+    "survey_city_low": _SURVEY.replace(
+        altitude=40.0, tilt_deg=0.0, fov_deg=75.0, num_strips=3, num_frames=30, forward_overlap=0.75,
+    ),
+    # High-rises seen from high up with a narrower lens, forward-oblique.
+    "survey_highrise": _SURVEY.replace(
+        altitude=150.0, block_size=55.0, min_building_height=20.0, max_building_height=80.0, park_probability=0.1,
+        parking_probability=0.1, tilt_deg=15.0, fov_deg=50.0, num_strips=3, num_frames=30, forward_overlap=0.75,
+    ),
+    # Flat fields from high altitude with a telephoto lens: little structure, little parallax.
+    "survey_fields_high": _SURVEY.replace(
+        altitude=130.0, block_size=90.0, road_width=8.0, max_building_height=10.0, park_probability=0.7,
+        parking_probability=0.1, trees_per_100m2=0.15, tilt_deg=0.0, fov_deg=40.0, num_strips=3, num_frames=30,
+        forward_overlap=0.75,
+    ),
+    # An orbit around a city, strongly oblique.
+    "survey_orbit": _SURVEY.replace(pattern="orbit", altitude=70.0, tilt_deg=35.0, num_frames=30),
+    # Queries from a second flight at another heading and altitude.
+    "survey_second_flight": _SURVEY.replace(
+        altitude=80.0, tilt_deg=10.0, num_strips=3, num_frames=30, forward_overlap=0.75,
+        query_heading_offset_deg=40.0, query_altitude_offset=15.0,
+    ),
+    # VGA camera on another day: strong exposure, white balance and haze changes.
+    "survey_vga_otherday": _SURVEY.replace(
+        altitude=60.0, tilt_deg=10.0, fov_deg=70.0, image_width=640, image_height=480, num_strips=3, num_frames=24,
+        forward_overlap=0.75, exposure_min=0.45, exposure_max=1.9, gamma_min=0.75, gamma_max=1.3,
+        white_balance_std=0.12, haze_max=0.25,
+    ),
+}
+PRESETS.update(SURVEY_PRESETS)
+
+#: Seeds of the survey family. Defaults are chosen on the dev seeds; only the report seeds are
+#: published, and no setting may be tuned on them.
+DEV_SEEDS: tuple[int, ...] = (0,)
+REPORT_SEEDS: tuple[int, ...] = (1, 2)
 
 
 def preset_params(preset: str, **overrides: Any) -> SyntheticUAVParams:
