@@ -102,6 +102,67 @@ def test_a_plugin_that_fails_to_import_is_reported_not_fatal(tmp_path, monkeypat
     assert system.registry.names("renderer")  # the others still registered
 
 
+class SpecnamePlugin:
+    """Implements the hook under another function name; only pluggy's hook caller finds it."""
+
+    __name__ = "specname_test_plugin"
+
+    @hookimpl(specname="lsgsfw_register")
+    def register(self, registry):
+        registry.add("refiner", "keep_pose", lambda cfg: KeepPoseRefiner(), KeepPoseConfig)
+
+
+class RaisingPlugin:
+    __name__ = "raising_test_plugin"
+
+    @hookimpl
+    def lsgsfw_register(self, registry):
+        raise RuntimeError("registry exploded")
+
+
+class MisspeltHookPlugin:
+    __name__ = "misspelt_test_plugin"
+
+    @hookimpl
+    def lsgsfw_regster(self, registry):  # no such hookspec
+        registry.add("refiner", "keep_pose", lambda cfg: KeepPoseRefiner(), KeepPoseConfig)
+
+
+def test_a_specname_hookimpl_registers_and_is_attributed_to_its_plugin():
+    system = create_plugin_system(extra_plugins=(SpecnamePlugin(),), store_in_hydra=False)
+    entry = system.registry.get("refiner", "keep_pose")
+    assert entry.plugin == "specname_test_plugin"
+
+
+def test_a_plugin_whose_register_hook_raises_is_reported_by_name():
+    system = create_plugin_system(extra_plugins=(RaisingPlugin(), ExtraPlugin()), store_in_hydra=False)
+    failure = next(f for f in system.failures if f.name == "raising_test_plugin")
+    assert "registry exploded" in failure.error and "lsgsfw_register" in failure.error
+    assert [f.name for f in system.failures if "registry exploded" in f.error] == ["raising_test_plugin"]
+    assert "keep_pose" in system.registry.names("refiner")  # the other plugins still registered
+    assert system.registry.names("renderer")
+    assert "raising_test_plugin" in system.registry.unavailable
+
+
+def test_a_plugin_with_an_unknown_hook_is_reported_not_fatal():
+    system = create_plugin_system(extra_plugins=(MisspeltHookPlugin(),), store_in_hydra=False)
+    failure = next(f for f in system.failures if f.name == "misspelt_test_plugin")
+    assert "lsgsfw_regster" in failure.error
+    assert not system.manager.has_plugin("misspelt_test_plugin")
+    assert system.registry.names("renderer")
+
+
+def test_hookspec_arguments_are_typed():
+    import inspect
+
+    from lsgsfw.plugin import hookspecs
+
+    for hook in (hookspecs.lsgsfw_register, hookspecs.lsgsfw_configure):
+        for parameter in inspect.signature(hook).parameters.values():
+            assert parameter.annotation is not inspect.Parameter.empty, f"{hook.__name__}({parameter.name}) is untyped"
+    assert inspect.signature(hookspecs.lsgsfw_register).parameters["registry"].annotation == "Registry"
+
+
 def test_environment_variable_blocks_named_plugins(monkeypatch):
     monkeypatch.setenv(BLOCK_ENV_VAR, "refine_laplacian, relpose_reloc3r")
     system = create_plugin_system(store_in_hydra=False)

@@ -12,7 +12,14 @@ on the order in which pluggy calls the hooks.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pluggy
+
+if TYPE_CHECKING:  # annotations only, as in pytest's hookspec.py: the specs import nothing at run time
+    from omegaconf import DictConfig
+
+    from .registry import Registry
 
 PROJECT_NAME = "lsgsfw"
 
@@ -21,15 +28,19 @@ hookimpl = pluggy.HookimplMarker(PROJECT_NAME)
 
 
 @hookspec
-def lsgsfw_register(registry) -> None:
+def lsgsfw_register(registry: Registry) -> None:
     """Register components with the registry.
 
     :param lsgsfw.plugin.Registry registry: call ``registry.add(kind, name, factory, schema)``
-        for every component the plugin provides. ``kind`` is one of ``renderer``, ``retriever``,
-        ``relpose``, ``searcher``, ``refiner``; ``factory(cfg)`` builds the component from its
-        config node (an instance of ``schema``, a dataclass whose ``name`` field defaults to
-        ``name``). The schema is stored in Hydra's ConfigStore under group ``kind``, so
+        for every component the plugin provides. ``kind`` is one of :data:`lsgsfw.plugin.KINDS`
+        (``renderer``, ``retriever``, ``relpose``, ``searcher``, ``refiner``); ``factory(cfg)``
+        builds the component from its config node (an instance of ``schema``, a dataclass whose
+        ``name`` field defaults to ``name``). The schema is stored in Hydra's ConfigStore under group ``kind``, so
         ``kind=name`` selects it on the command line.
+
+    Called once per plugin; an exception is reported as that plugin's failure and the other plugins
+    still register. The implementation may have another name if it is marked
+    ``@hookimpl(specname="lsgsfw_register")``.
 
     Keep heavy imports (torch models, OpenCV) inside the factory so that listing plugins stays fast
     and a missing optional dependency only breaks that component when it is selected.
@@ -37,7 +48,7 @@ def lsgsfw_register(registry) -> None:
 
 
 @hookspec
-def lsgsfw_configure(config) -> None:
+def lsgsfw_configure(config: DictConfig) -> None:
     """Called once with the composed run config (an OmegaConf DictConfig) before a run starts.
 
     :param omegaconf.DictConfig config: read-only; use it to set up logging or warn about

@@ -58,13 +58,31 @@ def create_plugin_system(extra_plugins: tuple[object, ...] = (), store_in_hydra:
 
     1. add the hookspecs; 2. load every entry point of group ``lsgsfw`` that is not blocked by
     ``$LSGSFW_DISABLE_PLUGINS`` (an import error is recorded, not raised); 3. register
-    ``extra_plugins`` (tests); 4. check the hook implementations against the specs; 5. call
-    ``lsgsfw_register`` per plugin so that every entry records which plugin added it.
+    ``extra_plugins`` (tests); 4. check the hook implementations against the specs (a plugin that
+    fails the check is unregistered and recorded); 5. call ``lsgsfw_register`` plugin by plugin so
+    that every entry records which plugin added it and an exception is blamed on its plugin.
     """
     pm = pluggy.PluginManager(hookspecs.PROJECT_NAME)
     pm.add_hookspecs(hookspecs)
-    blocked = blocked_plugin_names()
     system = PluginSystem(pm, Registry(yaml_options(), store_in_hydra=store_in_hydra))
+    origins = _load_entry_points(system)
+    for plugin in extra_plugins:
+        name = getattr(plugin, "__name__", None) or type(plugin).__name__
+        pm.register(plugin, name=name)
+        origins[name] = ("", "")
+    _unregister_invalid_plugins(system, origins)
+    _call_register_hooks(system, origins)
+    system.registry.unavailable = {f.name: f.error.splitlines()[0] for f in system.failures}
+    system.registry.unavailable.update({name: f"blocked by ${BLOCK_ENV_VAR}" for name in system.blocked})
+    if store_in_hydra:
+        system.registry.store_missing_yaml_options()
+    return system
+
+
+def _load_entry_points(system: PluginSystem) -> dict[str, tuple[str, str]]:
+    """Register the plugin of every entry point that is not blocked; ``{plugin: (distribution, version)}``."""
+    pm = system.manager
+    blocked = blocked_plugin_names()
     origins: dict[str, tuple[str, str]] = {}
     for ep in sorted(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         dist = ep.dist.name if ep.dist is not None else ""
@@ -76,33 +94,49 @@ def create_plugin_system(extra_plugins: tuple[object, ...] = (), store_in_hydra:
         if pm.has_plugin(ep.name) or pm.is_blocked(ep.name):
             continue
         try:
-            plugin = ep.load()
-            pm.register(plugin, name=ep.name)
+            pm.register(ep.load(), name=ep.name)  # also validates each hookimpl against its spec
         except Exception as exc:  # a broken plugin is reported, not fatal
             system.failures.append(PluginFailure(ep.name, dist, version, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}"))
             continue
         origins[ep.name] = (dist, version)
-    for plugin in extra_plugins:
-        name = getattr(plugin, "__name__", None) or type(plugin).__name__
-        pm.register(plugin, name=name)
-        origins[name] = ("", "")
-    pm.check_pending()
-    for name, plugin in pm.list_name_plugin():
-        impl = getattr(plugin, "lsgsfw_register", None)
-        if impl is None:
-            continue
-        system.registry.current_plugin = (name, *origins.get(name, ("", "")))
+    return origins
+
+
+def _unregister_invalid_plugins(system: PluginSystem, origins: dict[str, tuple[str, str]]) -> None:
+    """``check_pending`` raises for the first hookimpl without a spec (a misspelt hook name); drop
+    that plugin, record why, and check again, so one such plugin does not stop the others."""
+    pm = system.manager
+    while True:
         try:
-            impl(registry=system.registry)
+            pm.check_pending()
+            return
+        except pluggy.PluginValidationError as exc:
+            name = pm.get_name(exc.plugin) or repr(exc.plugin)
+            pm.unregister(exc.plugin)
+            system.failures.append(PluginFailure(name, *origins.pop(name, ("", "")), f"PluginValidationError: {exc}"))
+
+
+def _call_register_hooks(system: PluginSystem, origins: dict[str, tuple[str, str]]) -> None:
+    """Call ``lsgsfw_register`` through pluggy, one plugin at a time.
+
+    Going through the hook caller (not ``getattr(plugin, "lsgsfw_register")``) means pluggy finds
+    the implementations: ``@hookimpl(specname="lsgsfw_register")`` and several implementations in
+    one plugin work. One subset caller per plugin lets an exception be blamed on its plugin
+    without stopping the others.
+    """
+    pm = system.manager
+    hook = pm.hook.lsgsfw_register
+    plugins = {id(impl.plugin): impl.plugin for impl in reversed(hook.get_hookimpls())}  # pluggy's call order
+    for plugin in plugins.values():
+        name = pm.get_name(plugin)
+        dist, version = origins.get(name, ("", ""))
+        others = [other for other in plugins.values() if other is not plugin]
+        system.registry.current_plugin = (name, dist, version)
+        try:
+            pm.subset_hook_caller("lsgsfw_register", remove_plugins=others)(registry=system.registry)
         except Exception as exc:
-            dist, version = origins.get(name, ("", ""))
             system.failures.append(PluginFailure(name, dist, version, f"{type(exc).__name__} in lsgsfw_register: {exc}"))
     system.registry.current_plugin = ("", "", "")
-    system.registry.unavailable = {f.name: f.error.splitlines()[0] for f in system.failures}
-    system.registry.unavailable.update({name: f"blocked by ${BLOCK_ENV_VAR}" for name in system.blocked})
-    if store_in_hydra:
-        system.registry.store_missing_yaml_options()
-    return system
 
 
 @lru_cache(maxsize=1)
