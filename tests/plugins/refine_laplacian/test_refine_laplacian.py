@@ -6,7 +6,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from lsgsfw.geometry import center_error, rotation_error_deg
+from lsgsfw.geometry import center_error, invert_pose, make_pose, rotation_error_deg, so3_exp
 from lsgsfw.plugin import create_plugin_system
 from lsgsfw.testing import MockRenderer
 from lsgsfw.testing.contracts.refiner import plane_refine_case
@@ -179,3 +179,35 @@ def test_photometric_normalisation_undoes_an_exposure_change():
     raw = LaplacianRefiner(LaplacianRefinerConfig(iterations=60, normalize_photometry=False)).refine(
         darker, case.camera, case.init_cam_from_world, None, MockRenderer())
     assert rotation_error_deg(result.cam_from_world, case.gt_cam_from_world) < rotation_error_deg(raw.cam_from_world, case.gt_cam_from_world)
+
+
+class MovedWorld(MockRenderer):
+    """The mock plane moved rigidly by ``moved_from_world`` ``[4, 4]``: a world point ``p`` sits at
+    ``moved_from_world @ p``, so a camera at ``cam_from_moved`` sees what ``cam_from_moved @ moved_from_world``
+    sees in the original world."""
+
+    def __init__(self, moved_from_world: torch.Tensor) -> None:
+        super().__init__()
+        self.moved_from_world = moved_from_world
+
+    def render(self, scene, camera, cam_from_world, background=None):
+        cam_from_original = cam_from_world @ self.moved_from_world.to(cam_from_world.dtype)
+        return super().render(scene, camera, cam_from_original, background)
+
+
+@pytest.mark.parametrize("pivot", ["camera", "scene"])
+def test_trajectory_does_not_depend_on_the_world_frame(pivot):
+    """The increment acts on the camera side (``exp(xi) @ cam_from_world``): refining from
+    ``init @ G^-1`` in a world moved by ``G`` renders the same images, so every pose of the history
+    is the original one times ``G^-1``. A world-side increment (``cam_from_world @ exp(xi)``) would
+    turn about world axes, which ``G`` changes, and the two histories would part."""
+    moved_from_world = make_pose(so3_exp(torch.tensor([0.3, -0.5, 0.8], dtype=torch.float64)), torch.tensor([2.0, -1.0, 0.5], dtype=torch.float64))
+    case = plane_refine_case()
+    cfg = LaplacianRefinerConfig(iterations=8, rotation_pivot=pivot, early_stopping=False)  # both pyramid levels
+    original = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    init_in_moved = case.init_cam_from_world @ invert_pose(moved_from_world)
+    moved = LaplacianRefiner(cfg).refine(case.query, case.camera, init_in_moved, None, MovedWorld(moved_from_world))
+    assert moved.pose_history.shape == original.pose_history.shape == (8, 4, 4)
+    assert (original.pose_history[-1] - original.pose_history[0]).abs().max() > 1e-2  # the pose did move
+    # float32 renders: the histories agree to ~1e-8; a world-side increment parts them by ~1e-2
+    torch.testing.assert_close(moved.pose_history @ moved_from_world, original.pose_history, rtol=0.0, atol=1e-6)
