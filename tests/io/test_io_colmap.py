@@ -18,8 +18,10 @@ from lsgsfw.io.colmap import (
     pinhole_camera,
     read_cameras_binary,
     read_images_binary,
+    read_images_text,
     read_model,
     read_points3D_binary,
+    write_images_text,
     write_model,
 )
 from lsgsfw.io.errors import FormatError
@@ -99,6 +101,34 @@ def test_binary_byte_layout(tmp_path):
     write_model(tmp_path / "again", cameras, images, points)
     for name in ("cameras.bin", "images.bin", "points3D.bin"):
         assert (tmp_path / "again" / name).read_bytes() == (tmp_path / name).read_bytes()
+
+
+# 90 deg about x, as COLMAP writes it (QW QX QY QZ): world +y is the camera's +z (forward)
+IMAGES_TXT_90_ABOUT_X = (
+    "7 0.7071067811865476 0.7071067811865476 0.0 0.0 1.5 -2.0 3.0 4 img a.png\n"
+    "10.5 20.5 -1 30.5 40.5 12\n"
+)
+ROTATION_90_ABOUT_X = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]], dtype=torch.float64)
+
+
+def test_images_text_hand_written_line_reads_as_wxyz(tmp_path):
+    """A line written by hand after COLMAP's spec (not by our writer): the quaternion is w first."""
+    (tmp_path / "images.txt").write_text("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n" + IMAGES_TXT_90_ABOUT_X)
+    image = read_images_text(tmp_path / "images.txt")[7]
+    assert (image.camera_id, image.name) == (4, "img a.png")
+    pose = image.cam_from_world()
+    torch.testing.assert_close(pose[:3, :3], ROTATION_90_ABOUT_X, rtol=0.0, atol=1e-12)
+    torch.testing.assert_close(pose[:3, 3], torch.tensor([1.5, -2.0, 3.0], dtype=torch.float64))
+    np.testing.assert_array_equal(image.point3D_ids, [-1, 12])
+
+
+def test_images_text_writer_produces_the_hand_written_lines(tmp_path):
+    half = np.sqrt(0.5)
+    image = ColmapImage(7, np.array([half, half, 0.0, 0.0]), np.array([1.5, -2.0, 3.0]), 4, "img a.png",
+                        np.array([[10.5, 20.5], [30.5, 40.5]]), np.array([-1, 12]))
+    write_images_text(tmp_path / "images.txt", {7: image})
+    data_lines = [line for line in (tmp_path / "images.txt").read_text().splitlines(keepends=True) if not line.startswith("#")]
+    assert "".join(data_lines) == IMAGES_TXT_90_ABOUT_X
 
 
 def test_cam_from_world():
