@@ -5,6 +5,8 @@ distorted camera renders as the pinhole camera of its undistorted images, as the
 it) or from the command line (``--pose qw qx qy qz tx ty tz --intrinsics fx fy cx cy --size W H``,
 ``cam_from_world`` as in COLMAP's images.txt). Next to ``OUT.png`` it writes ``OUT.depth.npy``
 (``[H, W]`` float32 expected depth, 0 where nothing was hit) and ``OUT.alpha.npy`` (``[H, W]``).
+The renderer is any registered one (``--renderer NAME``, default ``torch``), configured from its
+schema defaults and ``--renderer-option KEY=VALUE``.
 """
 
 from __future__ import annotations
@@ -29,8 +31,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
     parser.add_argument("--scale", type=float, default=1.0, help="render at this fraction of the camera's resolution")
     parser.add_argument("--background", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("R", "G", "B"))
-    parser.add_argument("--sh-degree", type=int, default=-1, help="SH bands to use (-1: all in the map)")
-    parser.add_argument("--antialiased", action="store_true", help="opacity compensation of the 2D low-pass")
+    parser.add_argument("--renderer", default="torch", help="registered renderer to use (see `lsgsfw plugins`)")
+    parser.add_argument(
+        "--renderer-option", action="append", default=[], metavar="KEY=VALUE", help="renderer config override (repeatable)"
+    )
+    parser.add_argument("--sh-degree", type=int, help="SH bands to use (-1: all in the map); sets sh_degree")
+    parser.add_argument("--antialiased", action="store_true", help="opacity compensation of the 2D low-pass; sets antialiased")
     return parser
 
 
@@ -70,6 +76,30 @@ def view_from_arguments(args):
     return camera, pose_from_qvec_tvec(qvec, tvec)
 
 
+def build_renderer(args):
+    """The renderer ``--renderer`` built through the registry from its schema defaults and the
+    overrides; an unknown name or key fails with what is available."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from ..plugin import UnknownComponentError, get_registry
+
+    overrides = list(args.renderer_option)
+    if args.sh_degree is not None:
+        overrides.append(f"sh_degree={args.sh_degree}")
+    if args.antialiased:
+        overrides.append("antialiased=true")
+    registry = get_registry()
+    try:
+        defaults = OmegaConf.structured(registry.default_config("renderer", args.renderer))
+        cfg = OmegaConf.merge(defaults, OmegaConf.from_dotlist(overrides))
+    except UnknownComponentError as exc:
+        raise SystemExit(f"lsgsfw render: {exc}") from None
+    except OmegaConfBaseException as exc:
+        raise SystemExit(f"lsgsfw render: bad option for renderer {args.renderer!r}: {exc}") from None
+    return registry.create("renderer", cfg)
+
+
 def output_paths(out: Path) -> tuple[Path, Path, Path]:
     """(image, depth .npy, alpha .npy) paths for ``--out``."""
     stem = out.with_suffix("")
@@ -85,16 +115,14 @@ def main(argv: list[str]) -> int:
     if not args.out.suffix:
         raise SystemExit(f"lsgsfw render: --out {args.out} needs an image extension (.png, .jpg)")
 
-    from lsgsfw_plugins.renderer_torch import TorchRenderer
-
     from ..io.images import write_image
     from ..io.ply import read_ply
 
+    renderer = build_renderer(args)  # before reading the map: a bad option fails at once
     camera, cam_from_world = view_from_colmap(args.colmap, args.image) if args.colmap else view_from_arguments(args)
     if args.scale != 1.0:
         camera = camera.scaled(args.scale)
     scene = read_ply(args.map)
-    renderer = TorchRenderer({"sh_degree": args.sh_degree, "antialiased": args.antialiased})
     start = time.perf_counter()
     with torch.no_grad():
         out = renderer.render(scene, camera, cam_from_world, background=torch.tensor(args.background))
