@@ -105,3 +105,13 @@ def test_recall_thresholds_are_strict_and_nan_without_ground_truth():
     assert recall(records, 1, 2.0, 20.001) == 1.0
     no_gt = [make_record("x", {1: pose()})]
     assert math.isnan(recall(no_gt, 1, 2.0, 20.0))
+
+
+def test_recall_rotation_threshold_is_strict():
+    """A record whose rotation error is exactly the threshold is a miss, the next float above it a hit."""
+    gt = pose()
+    records = [make_record("a", {1: pose((0.0, 2.0, 0.0), (0.0, 0.0, 1.0))}, gt)]
+    rot, center = phase_errors(records[0], 1)
+    assert rot == pytest.approx(2.0, abs=1e-9) and center == pytest.approx(1.0, abs=1e-9)
+    assert recall(records, 1, rot, 20.0) == 0.0  # exactly at the rotation threshold, centre well inside
+    assert recall(records, 1, math.nextafter(rot, math.inf), 20.0) == 1.0
