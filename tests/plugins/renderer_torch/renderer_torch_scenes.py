@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from lsgsfw.geometry import look_at
@@ -51,6 +53,15 @@ def edge_case_scene(seed: int = 0, sh_degree: int = 2, near: float = 0.01, near_
     quats = quats / quats.norm(dim=-1, keepdim=True)
     sh = torch.randn(num, (sh_degree + 1) ** 2, 3, generator=g, dtype=dt) * 0.4
     return GaussianScene(means, quats, scales, opacities, sh), cam_from_world
+
+
+def saturated_edge_case_scene(seed: int = 0, sh_degree: int = 2) -> tuple[GaussianScene, torch.Tensor]:
+    """:func:`edge_case_scene` with every third Gaussian fully opaque: near their centres alpha
+    reaches the 0.99 clamp. Returns (scene, cam_from_world [4, 4])."""
+    scene, cam_from_world = edge_case_scene(seed=seed, sh_degree=sh_degree)
+    opaque = torch.arange(len(scene.opacities)) % 3 == 0
+    opacities = torch.where(opaque, torch.ones_like(scene.opacities), scene.opacities)
+    return dataclasses.replace(scene, opacities=opacities), cam_from_world
 
 
 def edge_case_camera() -> Camera:

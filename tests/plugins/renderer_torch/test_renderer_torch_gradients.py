@@ -10,7 +10,7 @@ import torch
 from lsgsfw.geometry import apply_increment
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 from lsgsfw_plugins.renderer_torch.reference import reference_render
-from renderer_torch_scenes import edge_case_camera, edge_case_scene
+from renderer_torch_scenes import edge_case_camera, edge_case_scene, saturated_edge_case_scene
 
 STEP = 1e-7  # small: 3DGS is discontinuous where a fragment crosses the 1/255 cut-off
 
@@ -97,10 +97,7 @@ def test_gaussian_parameter_gradients_match_finite_differences(renderer, param):
 
 @pytest.mark.parametrize("saturated", [False, True], ids=["plain", "saturated"])
 def test_gradients_match_reference_autograd(saturated):
-    scene, pose = edge_case_scene(seed=8, sh_degree=2)
-    if saturated:  # every third Gaussian opaque: alpha reaches the 0.99 clamp near its centre
-        opaque = torch.arange(len(scene.opacities)) % 3 == 0
-        scene = dataclasses.replace(scene, opacities=torch.where(opaque, torch.ones_like(scene.opacities), scene.opacities))
+    scene, pose = (saturated_edge_case_scene if saturated else edge_case_scene)(seed=8, sh_degree=2)
     camera = edge_case_camera()
     weights = make_weights(camera, seed=2)
     background = torch.tensor([0.2, 0.3, 0.4], dtype=torch.float64)

@@ -9,7 +9,7 @@ from lsgsfw.geometry import look_at
 from lsgsfw.testing import random_scene, tiny_camera
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 from lsgsfw_plugins.renderer_torch.reference import reference_render
-from renderer_torch_scenes import edge_case_camera, edge_case_scene
+from renderer_torch_scenes import edge_case_camera, edge_case_scene, saturated_edge_case_scene
 
 TOL = 1e-4
 
@@ -39,6 +39,16 @@ def test_edge_cases_match_reference(antialiased, tile_size):
     # the opaque stack reaches the early stop: without it alpha would be 1 - 1e-24
     assert 0.999 < fast.alpha.max() < 1 - 0.9e-4
     assert_same(fast, ref)
+
+
+@pytest.mark.parametrize("antialiased", [False, True])
+def test_saturated_edge_cases_match_reference(antialiased):
+    """Opaque Gaussians hold alpha at the 0.99 clamp near their centres: the forward pass agrees there too."""
+    scene, pose = saturated_edge_case_scene(seed=8)
+    camera = edge_case_camera()
+    renderer = TorchRenderer({"antialiased": antialiased})
+    background = torch.tensor([0.2, 0.3, 0.4], dtype=torch.float64)
+    assert_same(renderer.render(scene, camera, pose, background), reference_for(renderer, scene, camera, pose, background))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
