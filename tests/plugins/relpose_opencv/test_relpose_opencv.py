@@ -4,10 +4,11 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from lsgsfw.geometry import so3_exp
+from lsgsfw.geometry import rotation_angle_deg, so3_exp
 from lsgsfw.plugin import create_plugin_system
 from lsgsfw.interfaces import RelPose
 from lsgsfw.testing import tiny_camera
+from lsgsfw.testing.contracts.relpose import render_pair
 from lsgsfw_plugins.relpose_opencv.config import OpenCVRelPoseConfig
 from lsgsfw_plugins.relpose_opencv.relpose import OpenCVRelPose
 from lsgsfw_plugins.relpose_opencv.two_view import Matches, fit_essential, select_model
@@ -73,6 +74,18 @@ def test_pure_rotation_selects_the_rotation_only_model():
     assert model.kind == "rotation"
     assert np.allclose(model.translation, 0.0)
     assert angle_deg(model.rotation, so3_exp(torch.tensor(rotvec, dtype=torch.float64)).numpy()) < 0.1
+
+
+def test_estimate_returns_query_from_ref_with_its_translation():
+    """Through ``estimate`` (not only the model fit): the returned pose maps reference-camera points
+    to query-camera points, rotation and translation direction both, on renders with a known pose."""
+    pair = render_pair([0.02, -0.03, 0.04], [6.0, 2.0, -4.0])  # 3.1 deg and a 7.5-unit move at 40 units
+    estimate = OpenCVRelPose(OpenCVRelPoseConfig()).estimate(pair.query, pair.query_camera, pair.reference, pair.reference_camera)
+    assert estimate.confidence > 0.5
+    R_est, t_est = estimate.query_from_ref[:3, :3].double(), estimate.query_from_ref[:3, 3].double()
+    R_gt, t_gt = pair.query_from_ref[:3, :3], pair.query_from_ref[:3, 3]
+    assert float(rotation_angle_deg(R_est @ R_gt.T)) < 0.5  # the inverse would be off by 6.2 deg
+    assert float(t_est @ (t_gt / t_gt.norm())) > 0.99  # the opposite direction would give -1
 
 
 def test_too_few_matches_gives_a_reasoned_low_confidence_result():
