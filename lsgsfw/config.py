@@ -1,8 +1,10 @@
 """Structured-config schemas (Hydra) of the framework itself: the run, the pipeline, datasets.
 
 Stage options (renderer, retriever, relpose, searcher, refiner) get their schemas from the plugins
-that register them (see :mod:`lsgsfw.plugin.registry`). Everything is stored in Hydra's ConfigStore
-by :func:`store_framework_configs`, so a typo in a key or a wrong type fails at composition.
+that register them (see :mod:`lsgsfw.plugin.registry`); so do the datasets, whose schemas are
+defined here (loaders in :mod:`lsgsfw.data`) and registered by the ``dataset_builtin`` plugin. The
+rest is stored in Hydra's ConfigStore by :func:`store_framework_configs`; either way a typo in a
+key or a wrong type fails at composition.
 """
 
 from __future__ import annotations
@@ -91,6 +93,17 @@ class SyntheticUAVConfig(DatasetConfig):
 
 
 @dataclass
+class TransformsJsonDatasetConfig(DatasetConfig):
+    """A NeRF / instant-ngp / nerfstudio capture: ``transforms.json`` with its images, and a map."""
+
+    name: str = "transforms_json"
+    root: str = MISSING
+    transforms: str = "transforms.json"  # relative to root; file_path entries are relative to its folder
+    map: Optional[str] = None  # default: root/map.ply or root/point_cloud/iteration_*/point_cloud.ply
+    max_image_size: int = 0  # long side; 0 keeps the original size
+
+
+@dataclass
 class LocalizeConfig:
     """Top-level config of `lsgsfw localize`."""
 
@@ -116,5 +129,4 @@ def store_framework_configs() -> None:
 
     cs = ConfigStore.instance()
     cs.store(name="lsgsfw_base", node=LocalizeConfig)
-    cs.store(group="dataset", name="colmap_schema", node=ColmapDatasetConfig)
-    cs.store(group="dataset", name="synthetic_uav_schema", node=SyntheticUAVConfig)
+    # the dataset schemas are stored by the registry, as the dataset_builtin plugin adds them

@@ -13,7 +13,7 @@ from lsgsfw.interfaces import Refiner
 from lsgsfw.plugin import BLOCK_ENV_VAR, Registry, UnknownComponentError, create_plugin_system, hookimpl
 from lsgsfw.types import RefineResult
 
-BUILTIN_PLUGINS = {"renderer_torch", "retrieval_anyloc", "relpose_opencv", "relpose_reloc3r", "search_photometric", "refine_laplacian"}
+BUILTIN_PLUGINS = {"dataset_builtin", "renderer_torch", "retrieval_anyloc", "relpose_opencv", "relpose_reloc3r", "search_photometric", "refine_laplacian"}
 
 
 @dataclass

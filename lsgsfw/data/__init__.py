@@ -1,4 +1,5 @@
-"""Datasets: database and query views plus the map, from a folder (colmap) or generated (synthetic_uav)."""
+"""Datasets: database and query views plus the map, read from a folder (colmap, transforms_json) or
+generated (synthetic_uav); the ``dataset_builtin`` plugin registers these loaders."""
 
 from __future__ import annotations
 
@@ -7,20 +8,18 @@ from typing import Any
 from .colmap_dataset import load_colmap_dataset, load_colmap_dataset_dir
 from .dataset import Dataset
 from .split import split_names
-
-DATASET_NAMES = ("colmap", "synthetic_uav")
+from .transforms_json_dataset import load_transforms_json_dataset, load_transforms_json_dataset_dir
 
 
 def load_dataset(cfg: Any) -> Dataset:
-    """The :class:`Dataset` of a dataset config (``cfg.name`` selects: colmap, synthetic_uav)."""
-    name = cfg.name
-    if name == "colmap":
-        return load_colmap_dataset(cfg)
-    if name == "synthetic_uav":
-        from .synthetic_uav import load_synthetic_uav  # generator code only when it is used
+    """The :class:`Dataset` of a dataset config, built by the dataset plugin that ``cfg.name`` names
+    (built in: colmap, synthetic_uav, transforms_json); an unknown name lists the available ones."""
+    from ..plugin import get_registry  # not at import time: the registry imports this package
 
-        return load_synthetic_uav(cfg)
-    raise ValueError(f"unknown dataset {name!r}; available: {', '.join(DATASET_NAMES)}")
+    return get_registry().create("dataset", cfg)
 
 
-__all__ = ["Dataset", "load_dataset", "load_colmap_dataset", "load_colmap_dataset_dir", "split_names", "DATASET_NAMES"]
+__all__ = [
+    "Dataset", "load_dataset", "load_colmap_dataset", "load_colmap_dataset_dir", "load_transforms_json_dataset",
+    "load_transforms_json_dataset_dir", "split_names",
+]

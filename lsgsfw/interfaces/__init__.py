@@ -1,5 +1,6 @@
-"""Abstract interfaces of the five stages; plugins implement them."""
+"""Abstract interfaces of the five stages, and the dataset container; plugins implement them."""
 
+from .dataset import Dataset
 from .refiner import Refiner
 from .relpose import RelPose
 from .renderer import Renderer
@@ -13,6 +14,7 @@ INTERFACES = {
     "relpose": RelPose,
     "searcher": Searcher,
     "refiner": Refiner,
+    "dataset": Dataset,
 }
 
-__all__ = ["Refiner", "RelPose", "Renderer", "Retriever", "Searcher", "INTERFACES"]
+__all__ = ["Dataset", "Refiner", "RelPose", "Renderer", "Retriever", "Searcher", "INTERFACES"]

@@ -19,6 +19,7 @@ from lsgsfw.io.colmap import ColmapCamera
 from lsgsfw.io.errors import FormatError
 from lsgsfw.io.ply import write_ply
 from lsgsfw.io.query_list import write_query_list
+from lsgsfw.plugin import UnknownComponentError
 from lsgsfw.testing.scenes import random_scene
 
 SORTED = sorted(NAMES)
@@ -186,7 +187,7 @@ def test_load_dataset_relative_paths(colmap_dir, monkeypatch):
 def test_load_dataset_errors():
     with pytest.raises(ValueError, match="dataset.root=DIR"):
         load_dataset(OmegaConf.structured(ColmapDatasetConfig))
-    with pytest.raises(ValueError, match="unknown dataset 'kitti'; available: colmap, synthetic_uav"):
+    with pytest.raises(UnknownComponentError, match="no dataset named 'kitti'.*available datasets: colmap, synthetic_uav, transforms_json"):
         load_dataset(OmegaConf.create({"name": "kitti"}))
     with pytest.raises(FileNotFoundError, match="dataset folder not found"):
         load_colmap_dataset_dir(os.path.join("no", "such", "dir"))
