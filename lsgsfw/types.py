@@ -1,6 +1,6 @@
 """Shared data types of lsgsfw.
 
-Conventions (see DESIGN.md):
+Conventions (see docs/design.md):
 
 * Poses are ``cam_from_world`` 4x4 matrices (world-to-camera, COLMAP), OpenCV camera axes
   (x right, y down, z forward). The camera centre is ``-R^T t``.

@@ -1,5 +1,5 @@
 """The layer rule, checked on the source: the core never imports a plugin, and no plugin imports
-another one; everything meets through the registry (DESIGN.md, "Plugin rules")."""
+another one; everything meets through the registry (docs/design.md, "Plugin rules")."""
 
 from __future__ import annotations
 
