@@ -1,0 +1,29 @@
+"""Config schema of the structure-based Phase-2 searcher (`searcher=pnp`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class PnPSearchConfig:
+    """Feature matches between the query and the candidate's render, lifted to 3D with the rendered
+    depth, then PnP + RANSAC (OpenCV): the weight-free analogue of HLoc inside a 3DGS map.
+
+    ``rounds`` > 1 renders the map at the estimated pose and matches again: the second render
+    shares the query's viewpoint, so more and better-spread matches survive.
+    """
+
+    name: str = "pnp"
+    max_keypoints: int = 4000
+    contrast_threshold: float = 0.02  # renders of a trained map are smoother than photos
+    ratio: float = 0.85  # Lowe's ratio test
+    mutual: bool = True  # keep only mutual nearest neighbours
+    min_alpha: float = 0.5  # rendered pixels below this alpha have no reliable depth
+    ransac_threshold_px: float = 3.0  # at 320 px width; scaled with the image width
+    ransac_iterations: int = 2000
+    ransac_confidence: float = 0.9999
+    min_inliers: int = 12  # fewer: the candidate gives no pose
+    rounds: int = 2
+    loss_scale: float = 0.25  # the photometric check renders at this scale
+    seed: int = 0

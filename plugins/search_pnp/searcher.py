@@ -1,0 +1,98 @@
+"""The `pnp` searcher: match the query with the candidate's render, lift with rendered depth, PnP."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from lsgsfw.interfaces import Renderer, Searcher
+from lsgsfw.types import Camera, GaussianScene, RenderOutput, SearchProblem, SearchResult
+
+from .config import PnPSearchConfig
+from .features import gray_uint8, match, rootsift
+from .pnp import PnPSolution, lift_to_world, solve_pnp
+
+
+def standardized_l1(render_rgb: torch.Tensor, render_alpha: torch.Tensor, query: torch.Tensor, min_alpha: float) -> float:
+    """Mean |a - b| of per-channel standardised images over the pixels rendered with alpha >= min_alpha.
+
+    Standardising removes an exposure / white-balance change between the photo and the map, so
+    the loss compares structure and can rank candidates from different places.
+    """
+    keep = render_alpha >= min_alpha  # [H, W]
+    if int(keep.sum()) < 16:
+        return float("inf")
+
+    def standardize(image: torch.Tensor) -> torch.Tensor:
+        values = image[keep]  # [P, 3]
+        return (values - values.mean(0)) / values.std(0).clamp_min(1e-3)
+
+    return float((standardize(render_rgb.float()) - standardize(query.float())).abs().mean())
+
+
+class PnPSearcher(Searcher):
+    """Phase 2 from structure: ignores the relative rotation and the anchor, uses the render's depth."""
+
+    def __init__(self, cfg: PnPSearchConfig | None = None) -> None:
+        self.cfg = cfg if cfg is not None else PnPSearchConfig()
+        self._query_features: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
+
+    def _features_of_query(self, query: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """RootSIFT of the query, computed once for all its candidates."""
+        gray = gray_uint8(query)
+        key = hashlib.blake2b(gray.tobytes(), digest_size=16).digest() + repr(gray.shape).encode()
+        if self._query_features is None or self._query_features[0] != key:
+            self._query_features = (key, rootsift(gray, self.cfg.max_keypoints, self.cfg.contrast_threshold))
+        return self._query_features[1]
+
+    def _solve(self, query: torch.Tensor, camera: Camera, render: RenderOutput, render_camera: Camera,
+               render_cam_from_world: torch.Tensor) -> tuple[PnPSolution | None, dict[str, Any]]:
+        cfg = self.cfg
+        query_xy, query_desc = self._features_of_query(query)
+        ref_xy, ref_desc = rootsift(gray_uint8(render.rgb.clamp(0, 1)), cfg.max_keypoints, cfg.contrast_threshold)
+        pairs = match(query_desc, ref_desc, cfg.ratio, cfg.mutual)  # [M, 2] (query, ref)
+        info: dict[str, Any] = {"num_matches": int(len(pairs))}
+        if len(pairs) < cfg.min_inliers:
+            return None, info
+        points_world, valid = lift_to_world(ref_xy[pairs[:, 1]], render.depth, render.alpha, render_camera, render_cam_from_world, cfg.min_alpha)
+        info["num_lifted"] = int(valid.sum())
+        threshold = cfg.ransac_threshold_px * camera.width / 320.0
+        solution = solve_pnp(points_world, query_xy[pairs[valid, 0]], camera, threshold, cfg.ransac_iterations, cfg.ransac_confidence, cfg.seed)
+        info["num_inliers"] = 0 if solution is None else solution.num_inliers
+        if solution is None or solution.num_inliers < cfg.min_inliers:
+            return None, info
+        return solution, info
+
+    def _photometric_loss(self, query: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor, scene: GaussianScene, renderer: Renderer) -> float:
+        small = camera.scaled(self.cfg.loss_scale)
+        query_small = F.interpolate(query.permute(2, 0, 1)[None].float(), size=(small.height, small.width), mode="area")[0].permute(1, 2, 0)
+        with torch.no_grad():
+            render = renderer.render(scene, small, cam_from_world.to(scene.dtype))
+        return standardized_l1(render.rgb.clamp(0, 1), render.alpha, query_small, self.cfg.min_alpha)
+
+    def search(self, problem: SearchProblem, scene: GaussianScene, renderer: Renderer) -> SearchResult:
+        """Raises ValueError when too few correspondences support a pose (the candidate gives none)."""
+        cfg = self.cfg
+        solution, info = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera, problem.ref_cam_from_world.double())
+        if solution is None:
+            raise ValueError(f"PnP: too few correspondences ({info}) for at least {cfg.min_inliers} inliers")
+        rounds = [info]
+        for _ in range(cfg.rounds - 1):  # re-render where the query is and match again
+            with torch.no_grad():
+                render = renderer.render(scene, problem.camera, solution.cam_from_world.to(scene.dtype))
+            better, info = self._solve(problem.query, problem.camera, render, problem.camera, solution.cam_from_world)
+            rounds.append(info)
+            if better is None or better.num_inliers < solution.num_inliers // 2:
+                break
+            solution = better
+        loss = self._photometric_loss(problem.query, problem.camera, solution.cam_from_world, scene, renderer)
+        pose = solution.cam_from_world
+        center = -(pose[:3, :3].T @ pose[:3, 3])
+        return SearchResult(
+            cam_from_world=pose, loss=loss, candidate_centers=center[None].float(), candidate_losses=torch.tensor([loss]),
+            diagnostics={"num_inliers": solution.num_inliers, "rounds": rounds, "confidence": float(min(1.0, solution.num_inliers / 100.0))},
+        )
