@@ -10,7 +10,11 @@ Subcommands:
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
+
+from .errors import OneLineArgumentParser, UserAbort, debug_enabled, run_command, user_error_line
 
 USAGE = """usage: lsgsfw {localize,plugins,render,report} ...
 
@@ -18,6 +22,9 @@ USAGE = """usage: lsgsfw {localize,plugins,render,report} ...
   plugins                list registered components and plugins that failed to load
   render MAP.ply ...     render a map at a pose to PNG + depth/alpha .npy
   report RUN_DIR ...     write/print the report of runs or a sweep folder
+
+A mistake in a path, a file or a setting is reported as one line (exit status 2);
+LSGSFW_DEBUG=1 shows the full traceback.
 """
 
 
@@ -35,22 +42,66 @@ def localize_main(argv: list[str]) -> int:
     from omegaconf import DictConfig
 
     _prepare_hydra()
+    debug = debug_enabled()  # before HYDRA_FULL_ERROR is set for the call below
 
     @hydra.main(config_path="pkg://lsgsfw_conf", config_name="config", version_base="1.3")
     def _app(cfg: DictConfig) -> float | None:
         from .pipeline import run_localization
 
-        summary = run_localization(cfg)
+        try:
+            _check_hydra_choices()
+            summary = run_localization(cfg)
+        except Exception as error:
+            line = None if debug or _in_multirun() else user_error_line(error)
+            if line is None:  # a bug, debugging, or a sweep job (the launcher records its failure)
+                raise
+            raise UserAbort(line) from error
         return summary.get("objective") if isinstance(summary, dict) else None
 
     sys.argv = ["lsgsfw localize", *argv]
-    _app()
+    with _hydra_raises_errors():
+        _app()
     return 0
+
+
+def _check_hydra_choices() -> None:
+    """Refuse a misspelt option of an optional group (Hydra skips ``experiment=nope`` silently)."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    from .config_checks import check_optional_groups
+
+    loader = GlobalHydra.instance().config_loader()
+    check_optional_groups(HydraConfig.get().runtime.choices, loader.get_group_options)
+
+
+def _in_multirun() -> bool:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
+@contextlib.contextmanager
+def _hydra_raises_errors():
+    """Hydra re-raises composition errors instead of printing them with a traceback hint, so that
+    :func:`~lsgsfw.errors.run_command` reports them as one line (Hydra reads HYDRA_FULL_ERROR).
+    The variable is restored before the error reaches run_command, which reads the user's."""
+    previous = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = previous
 
 
 def plugins_main(argv: list[str]) -> int:
     from .plugin import BLOCK_ENV_VAR, create_plugin_system
 
+    OneLineArgumentParser(prog="lsgsfw plugins", description="List registered components and plugins that failed to load.").parse_args(argv)
     system = create_plugin_system(store_in_hydra=False)
     rows = [("KIND", "NAME", "DISTRIBUTION", "VERSION", "PLUGIN")]
     rows += [(e.kind, e.name, e.distribution or "-", e.version or "-", e.plugin) for e in system.registry.entries()]
@@ -73,20 +124,23 @@ def main(argv: list[str] | None = None) -> int:
         print(USAGE)
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
-    if command == "localize":
-        return localize_main(rest)
-    if command == "plugins":
-        return plugins_main(rest)
-    if command == "render":
-        from .commands.render import main as render_main
+    commands = {"localize": localize_main, "plugins": plugins_main, "render": _render_main, "report": _report_main}
+    if command not in commands:
+        print(f"lsgsfw: unknown command {command!r} (commands: {', '.join(commands)}; see lsgsfw --help)", file=sys.stderr)
+        return 2
+    return run_command(f"lsgsfw {command}", lambda: commands[command](rest))
 
-        return render_main(rest)
-    if command == "report":
-        from .commands.report import main as report_main
 
-        return report_main(rest)
-    print(f"lsgsfw: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
-    return 2
+def _render_main(argv: list[str]) -> int:
+    from .commands.render import main as render_main
+
+    return render_main(argv)
+
+
+def _report_main(argv: list[str]) -> int:
+    from .commands.report import main as report_main
+
+    return report_main(argv)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,14 @@ from typing import Any, Optional
 
 from omegaconf import MISSING
 
+from .config_checks import choice
+
+
+def _synthetic_presets() -> list[str]:
+    from .data.synthetic_uav.presets import PRESETS  # the presets live with the generator
+
+    return sorted(PRESETS)
+
 
 @dataclass
 class QueryConfig:
@@ -23,13 +31,14 @@ class QueryConfig:
     num_shards: int = 1
     limit: Optional[int] = None  # at most this many queries (after sharding), for quick runs
     names: list[str] = field(default_factory=list)  # only these query names (empty: all)
+    retry_failed: bool = True  # a resumed run localizes queries that failed before again
 
 
 @dataclass
 class PipelineConfig:
     """Settings of the three-phase pipeline that are not owned by one stage."""
 
-    phases: int = 3  # 1: retrieval only, 2: + relpose and search, 3: + refinement
+    phases: int = choice(3, (1, 2, 3))  # 1: retrieval only, 2: + relpose and search, 3: + refinement
     device: str = "cpu"
     # torch intra-op threads per process. 1 by default: the hot path is many small ops, where
     # extra threads cost more than they give, and an oversubscribed machine makes spinning threads
@@ -37,7 +46,7 @@ class PipelineConfig:
     num_threads: int = 1
     # keep: glibc keeps freed memory for reuse instead of page-faulting it back in every render
     # (lsgsfw/runtime.py; ~25 % of a 160x120 forward+backward); default: the C library's behaviour
-    allocator: str = "keep"
+    allocator: str = choice("keep", ("keep", "default"))
     relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
@@ -79,7 +88,7 @@ class SyntheticUAVConfig(DatasetConfig):
     """The built-in procedural UAV benchmark (generated into a cache on first use)."""
 
     name: str = "synthetic_uav"
-    preset: str = "small"  # tiny | small | large
+    preset: str = choice("small", _synthetic_presets)  # tiny | small | large | ...
     seed: int = 0
     cache_dir: str = "${cache_dir}/synthetic_uav"
     # Optional overrides of preset parameters (null keeps the preset's value).
@@ -87,7 +96,7 @@ class SyntheticUAVConfig(DatasetConfig):
     image_width: Optional[int] = None
     image_height: Optional[int] = None
     num_frames: Optional[int] = None
-    pattern: Optional[str] = None  # lawnmower | orbit
+    pattern: Optional[str] = choice(None, ("lawnmower", "orbit"))
     altitude: Optional[float] = None  # metres above ground
     tilt_deg: Optional[float] = None  # 0: nadir
 

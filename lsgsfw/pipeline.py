@@ -20,6 +20,8 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from .config_checks import check_choices, framework_schemas
+from .errors import ConfigError, UserError
 from .geometry import camera_center, center_error, rotation_error_deg
 from .localizer import Localizer, QueryOutcome, StageError, Stages
 from .plugin import get_plugin_system
@@ -29,10 +31,12 @@ from .types import View
 log = logging.getLogger("lsgsfw")
 
 #: keys that do not change results: a resumed run may differ in these
-NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "eval")
+NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "query.retry_failed", "eval")
+#: the stage kinds of a run's config, in the order they are built
+STAGE_KINDS = ("renderer", "retriever", "relpose", "searcher", "refiner")
 
 
-class RunConfigMismatch(RuntimeError):
+class RunConfigMismatch(UserError, RuntimeError):
     """The run directory holds results of a different config."""
 
 
@@ -77,27 +81,70 @@ def _diff_keys(a: Any, b: Any, prefix: str = "") -> set[str]:
 def select_queries(queries: list[View], shard: int, num_shards: int, names: list[str], limit: int | None) -> list[View]:
     """The queries of this shard (index % num_shards == shard), optionally by name and capped."""
     if not 0 <= shard < num_shards:
-        raise ValueError(f"query.shard={shard} must be in [0, query.num_shards={num_shards})")
+        raise ConfigError(f"query.shard={shard} must be in [0, query.num_shards={num_shards})")
     selected = [view for index, view in enumerate(queries) if index % num_shards == shard]
     if names:
         unknown = sorted(set(names) - {view.name for view in queries})
         if unknown:
-            raise ValueError(f"query.names has names that are not queries of the dataset: {unknown[:5]}")
+            raise ConfigError(f"query.names has names that are not queries of the dataset: {unknown[:5]}")
         selected = [view for view in selected if view.name in set(names)]
     return selected[:limit] if limit is not None else selected
 
 
-def build_stages(cfg: DictConfig) -> Stages:
-    """Components for the phases that run (``pipeline.phases``), built through the registry."""
+def check_config(cfg: DictConfig) -> None:
+    """Refuse choice-valued settings outside their choices (ConfigError), before anything is built."""
     registry = get_plugin_system().registry
+    schemas = framework_schemas(cfg)
+    for kind in STAGE_KINDS:
+        if cfg[kind].get("name") in registry.names(kind):
+            schemas[kind] = registry.get(kind, cfg[kind].name).schema
+    check_choices(cfg, schemas)
+
+
+def build_stages(cfg: DictConfig) -> Stages:
+    """Components for the phases that run (``pipeline.phases``), built through the registry.
+
+    A factory that refuses a setting (ValueError) gives a ConfigError naming the component.
+    """
     phases = cfg.pipeline.phases
     return Stages(
-        renderer=registry.create("renderer", cfg.renderer),
-        retriever=registry.create("retriever", cfg.retriever),
-        relpose=registry.create("relpose", cfg.relpose) if phases >= 2 else None,
-        searcher=registry.create("searcher", cfg.searcher) if phases >= 2 else None,
-        refiner=registry.create("refiner", cfg.refiner) if phases >= 3 else None,
+        renderer=_create("renderer", cfg.renderer),
+        retriever=_create("retriever", cfg.retriever),
+        relpose=_create("relpose", cfg.relpose) if phases >= 2 else None,
+        searcher=_create("searcher", cfg.searcher) if phases >= 2 else None,
+        refiner=_create("refiner", cfg.refiner) if phases >= 3 else None,
     )
+
+
+def _create(kind: str, node: DictConfig):
+    try:
+        return get_plugin_system().registry.create(kind, node)
+    except UserError:
+        raise
+    except ValueError as error:  # the plugins check their own choices when they are built
+        raise ConfigError(_labelled(f"{kind}={node.name}", error)) from error
+
+
+def open_dataset(cfg: DictConfig):
+    """The dataset of ``cfg``; a loader refusing a setting (ValueError) gives a ConfigError naming it."""
+    from .data import load_dataset
+
+    try:
+        return load_dataset(cfg.dataset)
+    except UserError:
+        raise
+    except ValueError as error:  # e.g. dataset=colmap without dataset.root, a malformed model file
+        raise ConfigError(_labelled(f"dataset={cfg.dataset.name}", error)) from error
+
+
+def _labelled(label: str, error: Exception) -> str:
+    """``label: error``, unless the message names the label already."""
+    return str(error) if label in str(error) else f"{label}: {error}"
+
+
+def done_queries(records: list[dict[str, Any]], retry_failed: bool = True) -> set[str]:
+    """Names of the queries a resumed run skips: all recorded ones, or only those that did not fail."""
+    return {record["name"] for record in records if not (retry_failed and record.get("status") == "failed")}
 
 
 def query_record(view: View, outcome: QueryOutcome, error: Exception | None) -> dict[str, Any]:
@@ -144,39 +191,52 @@ def _progress(iterable, enabled: bool, total: int):
     return tqdm(iterable, total=total, desc="localize", unit="query", dynamic_ncols=True)
 
 
+def start_process(cfg: DictConfig) -> None:
+    """What a process does before it builds anything for ``cfg``: the plugins' configure hook, the
+    settings' checks, the seed, torch threads and the allocator (:mod:`lsgsfw.runtime`)."""
+    get_plugin_system().manager.hook.lsgsfw_configure(config=cfg)
+    check_config(cfg)
+    torch.manual_seed(cfg.seed)
+    configure_process(cfg.pipeline.num_threads, cfg.pipeline.allocator)
+
+
+def make_localizer(cfg: DictConfig, stages: Stages, scene) -> Localizer:
+    """The per-query localizer with the ``pipeline`` settings of ``cfg``."""
+    pipeline = cfg.pipeline
+    return Localizer(stages, scene, phases=pipeline.phases, relpose_min_confidence=pipeline.relpose_min_confidence,
+                     anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius)
+
+
 def run_localization(cfg: DictConfig) -> dict[str, Any]:
     """Localize the queries selected by ``cfg`` and write the run directory; returns the summary."""
-    from .data import load_dataset
+    from .data.database_check import readable_database
     from .eval.records import append_record, load_records
     from .eval.report import write_report
     from .eval.summary import summarize
 
-    system = get_plugin_system()
-    system.manager.hook.lsgsfw_configure(config=cfg)
-    run_dir = Path(cfg.output_dir)
-    claim_run_dir(run_dir, cfg)
-    torch.manual_seed(cfg.seed)
-    configure_process(cfg.pipeline.num_threads, cfg.pipeline.allocator)
-    results_path = run_dir / "results.jsonl"
-
+    # settings, stages and dataset are checked before the run directory is claimed: a user error
+    # is refused without leaving a run_config.yaml behind
+    start_process(cfg)
+    stages = build_stages(cfg)
     t0 = time.perf_counter()
-    dataset = load_dataset(cfg.dataset)
+    dataset = open_dataset(cfg)
     queries = select_queries(dataset.queries, cfg.query.shard, cfg.query.num_shards, list(cfg.query.names), cfg.query.limit)
-    done = {record["name"] for record in load_records(results_path)}
+    scene = dataset.load_scene()
+    run_dir = Path(cfg.output_dir)
+    results_path = run_dir / "results.jsonl"
+    done = done_queries(load_records(results_path), retry_failed=cfg.query.retry_failed)
     todo = [view for view in queries if view.name not in done]
+    if todo:  # the retriever reads every database image: a corrupt one is named now, not halfway
+        dataset.database = readable_database(dataset.database)
+    claim_run_dir(run_dir, cfg)
     log.info("dataset %s: %d database views, %d queries selected, %d already done", dataset.name, len(dataset.database), len(queries), len(done))
     np.save(run_dir / "database_centers.npy", np.array([camera_center(v.cam_from_world).tolist() for v in dataset.database]))
-
-    scene = dataset.load_scene()
-    stages = build_stages(cfg)
     setup = {"dataset": time.perf_counter() - t0}
     t1 = time.perf_counter()
     if todo:
         stages.retriever.build(dataset.database, scene=scene, renderer=stages.renderer, cache_dir=Path(cfg.cache_dir) / "retrieval")
     setup["retrieval_build"] = time.perf_counter() - t1
-    pipeline = cfg.pipeline
-    localizer = Localizer(stages, scene, phases=pipeline.phases, relpose_min_confidence=pipeline.relpose_min_confidence,
-                          anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius)
+    localizer = make_localizer(cfg, stages, scene)
 
     final_errors: list[float] = []
     bar = _progress(todo, cfg.progress, len(todo))

@@ -19,9 +19,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..errors import OneLineArgumentParser
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lsgsfw render", description=__doc__.split("\n\n")[0])
+    parser = OneLineArgumentParser(prog="lsgsfw render", description=__doc__.split("\n\n")[0])
     parser.add_argument("map", type=Path, help="3DGS map (Inria PLY)")
     parser.add_argument("--out", type=Path, required=True, help="output image (.png/.jpg); depth/alpha .npy beside it")
     parser.add_argument("--colmap", type=Path, help="COLMAP model folder (cameras + images, .bin or .txt)")

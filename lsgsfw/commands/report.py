@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import OneLineArgumentParser, UserError
 from ..eval.compare import RunGroup, collect_runs
 from ..eval.records import to_json_line
 from ..eval.report import overview_table, write_comparison_report, write_report
@@ -27,6 +28,10 @@ from ..eval.tables import phase_median_table, phase_recall_table
 SUMMARY_FILE = "summary.json"
 COMPARISON_FILE = "comparison.json"
 DATABASE_CENTERS_FILE = "database_centers.npy"
+
+
+class RunFolderError(UserError, ValueError):
+    """A run folder holds a file the report cannot use; the message names it."""
 
 
 def _eval_settings(config: dict | None, run_dir: Path | None = None) -> tuple[list, list]:
@@ -52,7 +57,7 @@ def _eval_settings(config: dict | None, run_dir: Path | None = None) -> tuple[li
         pass_threshold = [float(pass_threshold[0]), float(pass_threshold[1])]
     except (TypeError, ValueError) as error:
         where = run_dir if run_dir is not None else "the run config"
-        raise ValueError(f"{where}: eval.thresholds / eval.pass_threshold are not number pairs: {error}") from error
+        raise RunFolderError(f"{where}: eval.thresholds / eval.pass_threshold are not number pairs: {error}") from error
     return thresholds, pass_threshold
 
 
@@ -75,7 +80,7 @@ def load_database_centers(run_dir: Path) -> np.ndarray | None:
         return None
     centers = np.load(path)
     if centers.ndim != 2 or centers.shape[1] != 3:
-        raise ValueError(f"{path}: expected database camera centres [N, 3], got shape {centers.shape}")
+        raise RunFolderError(f"{path}: expected database camera centres [N, 3], got shape {centers.shape}")
     return centers
 
 
@@ -100,7 +105,7 @@ def report_group(group: RunGroup, out_dir: Path | None = None) -> tuple[dict, Pa
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineArgumentParser(
         prog="lsgsfw report",
         description="Write summary.json + report.md of a run, or one comparison table of several runs / a sweep folder.",
     )

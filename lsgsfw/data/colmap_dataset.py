@@ -125,7 +125,7 @@ def load_colmap_dataset_dir(
     """
     root = Path(root)
     if not root.is_dir():
-        raise FileNotFoundError(f"{root}: dataset folder not found")
+        raise FileNotFoundError(f"{root}: dataset folder not found (dataset.root)")
     image_dir = root / images
     if not image_dir.is_dir():
         raise FileNotFoundError(f"{image_dir}: image folder not found (dataset.images names it)")
