@@ -16,6 +16,7 @@ import torch
 from .geometry.projection import backproject_pixel
 from .interfaces import Refiner, RelPose, Renderer, Retriever, Searcher
 from .types import Camera, GaussianScene, RefineResult, RetrievalHit, SearchProblem, SearchResult
+from .verification import pose_confidence
 
 
 class StageError(RuntimeError):
@@ -57,6 +58,7 @@ class Localizer:
     relpose_min_confidence: float = 0.2
     anchor_min_alpha: float = 0.5
     anchor_radius: int = 2
+    min_confidence: float = 0.3  # below this the query is flagged as a (self-declared) failure
 
     def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
         """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
@@ -68,8 +70,18 @@ class Localizer:
         if self.phases >= 3:
             outcome.refine = self._refine(query, camera, outcome.poses[2], outcome)
             outcome.poses[3] = outcome.refine.cam_from_world.detach().double()
+        self._verify(query, camera, outcome)
         outcome.timings["total"] = time.perf_counter() - started
         return outcome
+
+    def _verify(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> None:
+        """Confidence of the final pose, and the flag of a query the pipeline believes failed."""
+        t0 = time.perf_counter()
+        final = outcome.poses[max(outcome.poses)]
+        confidence = pose_confidence(query, camera, final, self.scene, self.stages.renderer)
+        outcome.diagnostics["confidence"] = confidence
+        outcome.diagnostics["believed_failed"] = confidence < self.min_confidence
+        outcome.timings["verify"] = time.perf_counter() - t0
 
     # Phase 1 -------------------------------------------------------------------------------
     def _retrieve(self, query: torch.Tensor, outcome: QueryOutcome) -> list[RetrievalHit]:
@@ -131,12 +143,20 @@ class Localizer:
         t0 = time.perf_counter()
         with torch.no_grad():
             ref_render = self.stages.renderer.render(self.scene, camera, ref_cam_from_world.to(self.scene.dtype))
-        estimate = self.stages.relpose.estimate(query, camera, ref_render.rgb.float().clamp(0, 1), camera)
-        outcome.timings["relpose"] += time.perf_counter() - t0
-        info["relpose_confidence"] = float(estimate.confidence)
         R_ref = ref_cam_from_world[:3, :3]
-        info["relpose_trusted"] = estimate.confidence >= self.relpose_min_confidence
-        if info["relpose_trusted"]:
+        if not getattr(self.stages.searcher, "uses_relative_pose", True):
+            # the searcher estimates the whole pose itself (e.g. PnP): every candidate competes
+            estimate = None
+            info["relpose_trusted"] = True
+        else:
+            estimate = self.stages.relpose.estimate(query, camera, ref_render.rgb.float().clamp(0, 1), camera)
+            info["relpose_confidence"] = float(estimate.confidence)
+            info["relpose_trusted"] = estimate.confidence >= self.relpose_min_confidence
+        outcome.timings["relpose"] += time.perf_counter() - t0
+        if estimate is None:
+            query_rotation = R_ref
+            query_pixel = ref_pixel = torch.tensor([camera.cx, camera.cy], dtype=torch.float64)
+        elif info["relpose_trusted"]:
             query_rotation = estimate.query_from_ref[:3, :3].double() @ R_ref
             query_pixel, ref_pixel = estimate.query_pixel.double(), estimate.ref_pixel.double()
         else:  # not trusted: keep the reference rotation and anchor at the image centre

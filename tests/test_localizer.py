@@ -76,3 +76,25 @@ def test_a_failing_stage_keeps_the_earlier_phases(setting):
         Localizer(stages, ground_grid_scene()).localize(database[4].image, camera, outcome)
     assert 1 in outcome.poses and 2 not in outcome.poses
     assert all("planted failure" in c["error"] for c in outcome.diagnostics["candidates"])
+
+
+def test_structure_based_search_skips_the_relative_pose_and_every_pose_gets_a_confidence(setting):
+    renderer, camera, database, retriever = setting
+
+    class CountingRelPose(type(_component("relpose", "opencv"))):
+        calls = 0
+
+        def estimate(self, *args, **kwargs):
+            CountingRelPose.calls += 1
+            return super().estimate(*args, **kwargs)
+
+    relpose = CountingRelPose(OmegaConf.structured(get_registry().get("relpose", "opencv").schema))
+    stages = Stages(renderer, retriever, relpose, _component("searcher", "pnp"), None)
+    localizer = Localizer(stages, ground_grid_scene(), phases=2)
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    query = renderer.render(None, camera, gt).rgb.float()
+    outcome = localizer.localize(query, camera, QueryOutcome())
+    assert CountingRelPose.calls == 0
+    assert float(center_error(outcome.poses[2], gt)) < 0.05 and float(rotation_error_deg(outcome.poses[2], gt)) < 0.5
+    assert outcome.diagnostics["confidence"] > 0.8 and outcome.diagnostics["believed_failed"] is False
+    assert all(c["relpose_trusted"] for c in outcome.diagnostics["candidates"])

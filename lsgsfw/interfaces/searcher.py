@@ -9,7 +9,14 @@ from .renderer import Renderer
 
 
 class Searcher(ABC):
-    """Finds the query's camera centre along the ray through the anchor P (paper Sec. III-C)."""
+    """Finds the query's camera centre along the ray through the anchor P (paper Sec. III-C).
+
+    A searcher that estimates the whole pose from the candidate's render alone (structure-based,
+    e.g. PnP) sets ``uses_relative_pose = False``: the pipeline then skips the RelPose stage and
+    gives every candidate the reference rotation and the anchor at the image centre.
+    """
+
+    uses_relative_pose: bool = True
 
     @abstractmethod
     def search(self, problem: SearchProblem, scene: GaussianScene, renderer: Renderer) -> SearchResult:

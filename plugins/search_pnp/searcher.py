@@ -37,6 +37,8 @@ def standardized_l1(render_rgb: torch.Tensor, render_alpha: torch.Tensor, query:
 class PnPSearcher(Searcher):
     """Phase 2 from structure: ignores the relative rotation and the anchor, uses the render's depth."""
 
+    uses_relative_pose = False
+
     def __init__(self, cfg: PnPSearchConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else PnPSearchConfig()
         self._query_features: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
