@@ -28,7 +28,7 @@ LSGSFW_DEBUG=1 shows the full traceback.
 """
 
 
-def _prepare_hydra() -> None:
+def prepare_hydra() -> None:
     """Load plugins (which store their schemas) and the framework's schemas in the ConfigStore."""
     from .config import store_framework_configs
     from .plugin import get_plugin_system
@@ -37,11 +37,14 @@ def _prepare_hydra() -> None:
     get_plugin_system()
 
 
+_prepare_hydra = prepare_hydra  # the name tests/plugins/renderer_torch use
+
+
 def localize_main(argv: list[str]) -> int:
     import hydra
     from omegaconf import DictConfig
 
-    _prepare_hydra()
+    prepare_hydra()
     debug = debug_enabled()  # before HYDRA_FULL_ERROR is set for the call below
 
     @hydra.main(config_path="pkg://lsgsfw_conf", config_name="config", version_base="1.3")
