@@ -20,6 +20,7 @@ hydra:
     dir: multirun/${dataset.name}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
+    name: lsgsfw  # the job's log file is lsgsfw.log (Hydra would name it after the module, cli)
     chdir: false
     config:
       override_dirname:

@@ -16,7 +16,7 @@ import sys
 
 from .errors import OneLineArgumentParser, UserAbort, debug_enabled, run_command, user_error_line
 
-USAGE = """usage: lsgsfw {localize,plugins,render,report} ...
+USAGE = """usage: lsgsfw [--version] {localize,plugins,render,report} ...
 
   localize [OVERRIDES]   localize queries (Hydra app; try `lsgsfw localize --help`)
   plugins                list registered components and plugins that failed to load
@@ -38,6 +38,18 @@ def prepare_hydra() -> None:
 
 
 _prepare_hydra = prepare_hydra  # the name tests/plugins/renderer_torch use
+
+
+def installed_version() -> str:
+    """The installed distribution's version (the package's own where it is not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from . import __version__
+
+    try:
+        return version("lsgsfw")
+    except PackageNotFoundError:
+        return __version__
 
 
 def localize_main(argv: list[str]) -> int:
@@ -126,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(USAGE)
         return 0 if argv else 2
+    if argv[0] in ("-V", "--version"):
+        print(f"lsgsfw {installed_version()}")
+        return 0
     command, rest = argv[0], argv[1:]
     commands = {"localize": localize_main, "plugins": plugins_main, "render": _render_main, "report": _report_main}
     if command not in commands:

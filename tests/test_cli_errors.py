@@ -115,7 +115,7 @@ class TestCorruptDatabaseImage:
         (scene / "images" / "frame_02.png").write_bytes(b"not an image")
         run_dir = tmp_path / "run"
         assert localize(run_dir, "dataset=colmap", f"dataset.root={scene}") == 0
-        log = (run_dir / "cli.log").read_text()
+        log = (run_dir / "lsgsfw.log").read_text()
         assert "database image skipped" in log and "frame_02.png" in log
         records = load_records(run_dir / "results.jsonl")
         assert len(records) == 3 and all(r["status"] == "ok" for r in records)
