@@ -23,6 +23,9 @@ class AnyLocRetrieverConfig:
     kmeans_max_descriptors: int = 200_000  # subsample of the database's descriptors used by k-means
     gem_p: float = 3.0
     top_k: int = 3  # hits kept per source (real / rendered)
+    # In-plane turns (degrees) of the query that are described; a database view scores its best
+    # turn. [0]: the paper; [0, 180] finds views of strips flown the other way; [0, 90, 180, 270] any heading.
+    query_rotations: list[int] = field(default_factory=lambda: [0])
     db_augmentation: bool = True  # render views at midpoints of consecutive database poses
     image_size: int = 320  # long side images are resized to before description; 0 keeps the size
     # dense_sift backbone (DenseVLAD: RootSIFT on a dense grid at several scales)

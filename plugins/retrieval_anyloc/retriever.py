@@ -40,6 +40,9 @@ class AnyLocRetriever(Retriever):
             raise ValueError(f"unknown retriever.aggregation {cfg.aggregation!r}; choose vlad or gem")
         if cfg.top_k < 1:
             raise ValueError(f"retriever.top_k must be >= 1, got {cfg.top_k}")
+        bad = sorted(set(cfg.query_rotations) - {0, 90, 180, 270})
+        if bad or not list(cfg.query_rotations):
+            raise ValueError(f"retriever.query_rotations must be a non-empty subset of [0, 90, 180, 270], got {list(cfg.query_rotations)}")
         self.cfg = cfg
         self.backbone = backbone if backbone is not None else make_backbone(cfg)
         self.vocabulary: torch.Tensor | None = None  # [C, D] for VLAD
@@ -181,19 +184,29 @@ class AnyLocRetriever(Retriever):
     def retrieve(self, query: torch.Tensor) -> list[RetrievalHit]:
         if not self.indexes:
             raise RuntimeError("AnyLocRetriever.retrieve() called before build()")
-        descriptor = self.describe(query)  # [G]
-        return self.search(descriptor)
+        # An in-plane turn of the query stands for a database view flown at another heading
+        # (nadir surveys fly neighbouring strips in opposite directions); dense descriptors are not
+        # rotation invariant, so each turn is described and a view scores its best turn.
+        descriptors = [self.describe(torch.rot90(query, k=angle // 90, dims=(0, 1))) for angle in self.cfg.query_rotations]
+        return self.search(torch.stack(descriptors))
 
     def search(self, descriptor: torch.Tensor) -> list[RetrievalHit]:
-        """Hits for a global descriptor ``[G]``: real top-k, then rendered top-k (each best first)."""
+        """Hits for global descriptors ``[G]`` or ``[R, G]`` (a view scores its best row): real top-k,
+        then rendered top-k (each best first)."""
         hits: list[RetrievalHit] = []
+        rows = descriptor.reshape(-1, descriptor.shape[-1])  # [R, G]
         for source in ("real", "rendered"):
             index = self.indexes.get(source)
             if index is None or len(index) == 0:
                 continue
-            scores, indices = index.search(descriptor, self.cfg.top_k)
+            best: dict[int, float] = {}
+            for row in rows:
+                scores, indices = index.search(row, self.cfg.top_k)
+                for score, i in zip(scores.tolist(), indices.tolist()):
+                    best[int(i)] = max(best.get(int(i), -math.inf), float(score))
+            ranked = sorted(best.items(), key=lambda item: (-item[1], item[0]))[: self.cfg.top_k]
             views = self.views[source]
-            hits.extend(RetrievalHit(views[int(i)], float(s), rank) for rank, (s, i) in enumerate(zip(scores, indices)))
+            hits.extend(RetrievalHit(views[i], score, rank) for rank, (i, score) in enumerate(ranked))
         return hits
 
 
