@@ -1,7 +1,8 @@
 """The main job: localize every query of a dataset and write the run directory.
 
 Run directory (DESIGN.md "Outputs of a run"): ``results.jsonl`` (one line per query, appended as
-each query finishes), ``estimated_poses.txt`` (COLMAP images.txt, final phase), ``summary.json``,
+each query finishes), ``estimated_poses.txt`` (COLMAP images.txt, final phase), ``estimated_model/``
+and ``hloc_results.txt`` (:mod:`lsgsfw.io.estimated_model`), ``summary.json``,
 ``report.md`` with plots, ``run_config.yaml`` (the config the results belong to) and
 ``database_centers.npy``. Re-running the same command resumes: done queries are skipped; a
 different config in the same folder is refused.
@@ -23,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from .config_checks import check_choices, framework_schemas
 from .errors import ConfigError, UserError
 from .geometry import camera_center, center_error, rotation_error_deg
+from .io.estimated_model import EstimatedPose, InputModel, write_estimated_model
 from .localizer import Localizer, QueryOutcome, StageError, Stages
 from .plugin import get_plugin_system
 from .runtime import configure_process
@@ -168,16 +170,14 @@ def query_record(view: View, outcome: QueryOutcome, error: Exception | None) -> 
     )
 
 
-def write_estimated_poses(path: Path, records: list[dict[str, Any]], camera_ids: dict[str, int]) -> None:
-    """COLMAP images.txt of the final phase of every localized query (no 2D points)."""
+def write_estimated_poses(path: Path, estimated: list[EstimatedPose]) -> None:
+    """COLMAP images.txt of the final phase of every localized query (no 2D points), with the ids
+    of ``estimated_model/``."""
     lines = ["# Image list with two lines of data per image:", "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
              "#   POINTS2D[] as (X, Y, POINT3D_ID)"]
-    for image_id, record in enumerate(sorted(records, key=lambda r: r["name"]), start=1):
-        if not record["phases"]:
-            continue
-        final = record["phases"][max(record["phases"], key=int)]
-        values = " ".join(f"{v:.12g}" for v in [*final["qvec"], *final["tvec"]])
-        lines += [f"{image_id} {values} {camera_ids.get(record['name'], 1)} {record['name']}", ""]
+    for pose in estimated:
+        values = " ".join(f"{v:.12g}" for v in [*pose.qvec, *pose.tvec])
+        lines += [f"{pose.image_id} {values} {pose.camera_id} {pose.name}", ""]
     tmp = path.with_suffix(".tmp")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)
@@ -265,8 +265,8 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     summary["setup_seconds"] = setup
     summary["objective"] = _objective(summary)
     _write_json(run_dir / "summary.json", summary)
-    camera_ids = {view.name: 1 for view in queries}
-    write_estimated_poses(run_dir / "estimated_poses.txt", records, camera_ids)
+    estimated = write_estimated_model(run_dir, records, queries, InputModel.read(dataset.metadata.get("model_dir")))
+    write_estimated_poses(run_dir / "estimated_poses.txt", estimated)
     split_images = _split_images(records, queries, scene, stages, cfg.eval.num_split_images, run_dir)
     write_report(run_dir, records, summary, database_centers=np.load(run_dir / "database_centers.npy"), split_images=split_images)
     log.info("run directory: %s", run_dir)

@@ -49,7 +49,8 @@ def tiny_run(tmp_path_factory, cache) -> Path:
 
 @pytest.mark.ci
 def test_tiny_run_writes_the_output_contract(tiny_run):
-    for name in ("results.jsonl", "estimated_poses.txt", "summary.json", "report.md", "run_config.yaml"):
+    for name in ("results.jsonl", "estimated_poses.txt", "estimated_model/images.txt", "hloc_results.txt", "summary.json",
+                 "report.md", "run_config.yaml"):
         assert (tiny_run / name).exists(), name
     records = _records(tiny_run)
     assert records and all(r["status"] == "ok" for r in records.values()), [r["error"] for r in records.values()]
