@@ -48,6 +48,9 @@ class PipelineConfig:
     # (lsgsfw/runtime.py; ~25 % of a 160x120 forward+backward); default: the C library's behaviour
     allocator: str = choice("keep", ("keep", "default"))
     relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
+    # A query whose final pose has a lower confidence (lsgsfw/verification.py: structure NCC of the
+    # map rendered there against the query) is flagged as believed failed in results and report.
+    min_confidence: float = 0.3
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
     max_image_size: int = 0  # queries larger than this (long side) are downscaled, K with them; 0: keep
