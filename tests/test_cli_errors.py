@@ -156,8 +156,9 @@ class TestSettings:
         line = assert_refused(tmp_path / "run", code, capsys, *expected)
         assert "_schema" not in line and "nowhere" not in line
 
-    def test_debug_variable_shows_the_full_error(self, tmp_path, monkeypatch):
-        monkeypatch.setenv("LSGSFW_DEBUG", "1")
+    @pytest.mark.parametrize("variable", ["LSGSFW_DEBUG", "HYDRA_FULL_ERROR"])
+    def test_debug_variable_shows_the_full_error(self, tmp_path, monkeypatch, variable):
+        monkeypatch.setenv(variable, "1")
         with pytest.raises(ConfigError, match="refiner.mask"):
             localize(tmp_path / "run", "dataset=colmap", f"dataset.root={tmp_path}", "refiner.mask=lapalcian", fast=False)
 
@@ -217,7 +218,7 @@ class TestMissingExtras:
 
 
 def test_the_command_line_exits_with_2_and_one_line(tmp_path):
-    """The real process: exit status 2, one line, no traceback; with LSGSFW_DEBUG=1 the traceback."""
+    """The real process: exit status 2, one line, no traceback (LSGSFW_DEBUG=1: see TestSettings)."""
     missing = tmp_path / "nowhere"
     command = [sys.executable, "-m", "lsgsfw.cli", "localize", "dataset=colmap", f"dataset.root={missing}",
                f"hydra.run.dir={tmp_path / 'run'}"]
@@ -225,5 +226,3 @@ def test_the_command_line_exits_with_2_and_one_line(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip() == f"lsgsfw localize: {missing}: dataset folder not found (dataset.root)"
-    debug = subprocess.run(command, capture_output=True, text=True, env={**env, "LSGSFW_DEBUG": "1"}, timeout=300)
-    assert debug.returncode != 0 and "Traceback" in debug.stderr and "load_colmap_dataset" in debug.stderr
