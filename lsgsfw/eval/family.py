@@ -13,7 +13,7 @@ import statistics
 from pathlib import Path
 from typing import Any, Iterable
 
-from .metrics import is_failed
+from .metrics import is_failed, phase_errors
 from .records import load_records
 
 RUN_NAME = re.compile(r"^(?P<preset>.+)-s(?P<seed>\d+)$")
@@ -25,17 +25,7 @@ def final_errors(record: dict) -> tuple[float, float] | None:
     """(rotation deg, centre error) of the last phase of ``record``; None when it failed or has no truth."""
     if is_failed(record) or not record.get("phases"):
         return None
-    final = record["phases"][max(record["phases"], key=int)]
-    if final.get("rotation_error_deg") is None or final.get("center_error") is None:
-        return None
-    return float(final["rotation_error_deg"]), float(final["center_error"])
-
-
-def phase_errors(record: dict, phase: str) -> tuple[float, float] | None:
-    entry = (record.get("phases") or {}).get(phase)
-    if not entry or entry.get("rotation_error_deg") is None:
-        return None
-    return float(entry["rotation_error_deg"]), float(entry["center_error"])
+    return phase_errors(record, max(record["phases"], key=int))
 
 
 def is_success(record: dict, threshold: tuple[float, float] = FAILURE_THRESHOLD) -> bool:

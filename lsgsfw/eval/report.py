@@ -83,6 +83,24 @@ def _challenging_section(summary: dict, unit: str) -> list[str]:
     ]
 
 
+def _self_check_section(summary: dict) -> list[str]:
+    """The queries the pipeline itself believes failed, and how well that flag matches the truth."""
+    check = summary.get("self_check")
+    if not check:
+        return []
+    names = check["believed_failed"]
+    lines = [f"## Queries the pipeline believes failed ({len(names)})", "",
+             "Flagged when the final pose's confidence (the map rendered there against the query) is below "
+             f"pipeline.min_confidence, or when the query failed: {', '.join(names) if names else 'none'}.", ""]
+    flag = check.get("flag")
+    if flag and flag["failed"] is not None:
+        pct = lambda v: "–" if v is None else f"{100 * v:.0f} %"
+        lines += [f"Against the truth (failure: outside {flag['threshold'][0]:g}° / {flag['threshold'][1]:g}): "
+                  f"precision {pct(flag['precision'])}, recall {pct(flag['recall'])} "
+                  f"({flag['flagged']} flagged, {flag['failed']} failed).", ""]
+    return lines
+
+
 def write_report(
     run_dir: Path,
     records: list[dict],
@@ -136,6 +154,7 @@ def write_report(
     failed = summary.get("failed") or []
     lines += [f"## Failed queries ({len(failed)})", ""]
     lines += [failed_table(failed) if failed else "None.", ""]
+    lines += _self_check_section(summary)
 
     top_png = plot_top_view(records, plots_dir / "top_view.png", database_centers)
     if top_png is not None:

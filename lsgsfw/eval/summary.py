@@ -11,6 +11,7 @@ import math
 import statistics
 from typing import Iterable, Sequence
 
+from .family import FAILURE_THRESHOLD, believed_failed, flag_quality
 from .metrics import is_failed, is_hit, phase_errors, scored_records
 
 DEFAULT_THRESHOLDS: tuple[tuple[float, float], ...] = ((2.0, 20.0), (1.0, 10.0), (0.1, 0.2))
@@ -171,7 +172,18 @@ def summarize(
         if is_failed(r)
     ]
     summary["challenging"] = _subset_summary(challenging, thresholds, pass_threshold) if challenging else None
+    summary["self_check"] = self_check(records)
     return summary
+
+
+def self_check(records: list[dict]) -> dict | None:
+    """Names the pipeline flagged as believed failed and, with ground truth, the flag's precision / recall
+    (None when no record carries a confidence)."""
+    if not any("confidence" in (r.get("diagnostics") or {}) for r in records):
+        return None
+    scored = scored_records(records)
+    flag = {**flag_quality(scored), "threshold": list(FAILURE_THRESHOLD)} if scored else None
+    return {"believed_failed": sorted(r["name"] for r in records if believed_failed(r)), "flag": flag}
 
 
 def recall_of(summary_phase: dict, rot_thr_deg: float, center_thr: float) -> float | None:

@@ -49,3 +49,19 @@ def test_collect_family_splits_by_seed(tmp_path):
     assert "| 100.0 | 100.0 | 100.0 |" in row  # dev
     assert "| 50.0 | 50.0 | 50.0 |" in row  # report: one of two
     assert "100% / 100%" in row
+
+
+def test_summary_and_report_list_the_queries_believed_failed(tmp_path):
+    from lsgsfw.eval.report import write_report
+    from lsgsfw.eval.summary import summarize
+
+    records = [_record("good", 0.05, 0.1), _record("lost", 5.0, 80.0, flagged=True)]
+    for record in records:
+        record["diagnostics"]["confidence"] = 0.05 if record["diagnostics"]["believed_failed"] else 0.8
+    summary = summarize(records)
+    assert summary["self_check"]["believed_failed"] == ["lost"]
+    assert summary["self_check"]["flag"]["precision"] == 1.0 and summary["self_check"]["flag"]["recall"] == 1.0
+    write_report(tmp_path, records, summary)
+    text = (tmp_path / "report.md").read_text()
+    assert "believes failed (1)" in text and "lost" in text and "precision 100 %" in text
+    assert summarize([_record("old", 0.1, 0.1)])["self_check"] is None  # runs without a confidence
