@@ -11,6 +11,7 @@ Subcommands:
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import sys
 
@@ -67,8 +68,10 @@ def localize_main(argv: list[str]) -> int:
             _check_hydra_choices()
             summary = run_localization(cfg)
         except Exception as error:
-            line = None if debug or _in_multirun() else user_error_line(error)
-            if line is None:  # a bug, debugging, or a sweep job (the launcher records its failure)
+            line = user_error_line(error)
+            if line is not None and _in_multirun():  # the launcher records the job's failure; its log says why
+                logging.getLogger("lsgsfw").error(line)
+            if line is None or debug or _in_multirun():  # a bug, debugging, or a sweep job
                 raise
             raise UserAbort(line) from error
         return summary.get("objective") if isinstance(summary, dict) else None
