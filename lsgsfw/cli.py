@@ -6,6 +6,10 @@ Subcommands:
 * ``lsgsfw plugins`` -- the registered components: kind, name, distribution, version.
 * ``lsgsfw render MAP.ply ...`` -- render a map at a pose (see ``lsgsfw render --help``).
 * ``lsgsfw report RUN_DIR...`` -- summary tables of one or several runs.
+* ``lsgsfw --version``; ``python -m lsgsfw ...`` is the same command.
+
+A user error (a path, a file, a setting: :mod:`lsgsfw.errors`) is one line on stderr and exit
+status 2, whatever the command; ``LSGSFW_DEBUG=1`` shows the traceback.
 """
 
 from __future__ import annotations
