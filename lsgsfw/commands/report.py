@@ -2,6 +2,9 @@
 
 * One run folder: (re)write its ``summary.json`` and ``report.md`` (with plots), in the folder or in
   ``--out``.
+* ``--family DIR``: the survey scene family (``DIR/<preset>-s<seed>/`` run folders, as
+  ``benchmarks/survey_family.py`` writes them): one row per preset with the dev and report seeds
+  side by side, per phase, and the failure flag's precision / recall; also written to ``DIR/family.md``.
 * Several run folders, or a sweep folder (Hydra multirun: ``<n>_<overrides>/`` jobs): one comparison
   table, one row per run, labelled by the overrides that differ; shards of one run are merged. It is
   written as ``report.md`` + ``comparison.json`` to ``--out``, or to the sweep folder when a single
@@ -111,11 +114,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("run_dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run folder(s) or sweep folder(s)")
     parser.add_argument("--out", type=Path, default=None, help="write the report(s) here instead")
+    parser.add_argument("--family", action="store_true", help="RUN_DIR is a scene-family folder: one row per preset, dev and report side by side")
     return parser
+
+
+def family_report(root: Path) -> str:
+    """Markdown tables of a scene-family folder (see the module doc)."""
+    from ..data.synthetic_uav.presets import DEV_SEEDS, REPORT_SEEDS
+    from ..eval.family import collect_family, family_table
+
+    family = collect_family(root, DEV_SEEDS, REPORT_SEEDS)
+    if not family:
+        raise RunFolderError(f"{root}: no <preset>-s<seed>/results.jsonl run folders of the dev seeds {list(DEV_SEEDS)} or report seeds {list(REPORT_SEEDS)}")
+    phases = sorted({p for splits in family.values() for split in splits.values() for r in split for p in (r.get("phases") or {})}, key=int)
+    parts = [f"# Scene family {root.name}: dev seeds {list(DEV_SEEDS)}, report seeds {list(REPORT_SEEDS)}", ""]
+    for phase in phases:
+        parts += [f"## Phase {phase}", "", family_table(family, phase=phase), ""]
+    parts += ["## Final phase and the failure flag (truth: 1°/10 m)", "", family_table(family), ""]
+    return "\n".join(parts)
 
 
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
+    if args.family:
+        if len(args.run_dirs) != 1:
+            print("lsgsfw report: --family takes one family folder", file=sys.stderr)
+            return 2
+        text = family_report(args.run_dirs[0])
+        print(text)
+        (args.out or args.run_dirs[0]).mkdir(parents=True, exist_ok=True)
+        (Path(args.out or args.run_dirs[0]) / "family.md").write_text(text + "\n", encoding="utf-8")
+        return 0
     try:
         groups = collect_runs(args.run_dirs)
     except (FileNotFoundError, ValueError) as error:

@@ -65,3 +65,16 @@ def test_summary_and_report_list_the_queries_believed_failed(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "believes failed (1)" in text and "lost" in text and "precision 100 %" in text
     assert summarize([_record("old", 0.1, 0.1)])["self_check"] is None  # runs without a confidence
+
+
+def test_report_command_prints_one_row_per_preset(tmp_path, capsys):
+    from lsgsfw.commands.report import main
+
+    for folder in ("hills-s0", "hills-s1", "orbit-s0"):
+        (tmp_path / folder).mkdir()
+        append_record(tmp_path / folder / "results.jsonl", _record("a", 0.05, 0.1))
+    assert main(["--family", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("| hills |") == 2 and out.count("| orbit |") == 2  # the phase table and the final one
+    assert (tmp_path / "family.md").is_file()
+    assert main(["--family", str(tmp_path / "hills-s0")]) == 2  # not a family folder: one line, exit 2
