@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from lsgsfw.eval.family import collect_family, family_table, flag_quality, medians, recall
 from lsgsfw.eval.records import append_record
 
@@ -68,7 +70,7 @@ def test_summary_and_report_list_the_queries_believed_failed(tmp_path):
 
 
 def test_report_command_prints_one_row_per_preset(tmp_path, capsys):
-    from lsgsfw.commands.report import main
+    from lsgsfw.commands.report import RunFolderError, main
 
     for folder in ("hills-s0", "hills-s1", "orbit-s0"):
         (tmp_path / folder).mkdir()
@@ -77,4 +79,5 @@ def test_report_command_prints_one_row_per_preset(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.count("| hills |") == 2 and out.count("| orbit |") == 2  # the phase table and the final one
     assert (tmp_path / "family.md").is_file()
-    assert main(["--family", str(tmp_path / "hills-s0")]) == 2  # not a family folder: one line, exit 2
+    with pytest.raises(RunFolderError, match="hills-s0: no <preset>-s<seed>"):  # a user error: the CLI prints one line
+        main(["--family", str(tmp_path / "hills-s0")])
