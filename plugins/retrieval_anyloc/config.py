@@ -26,6 +26,11 @@ class AnyLocRetrieverConfig:
     # In-plane turns (degrees) of the query that are described; a database view scores its best
     # turn. [0]: the paper; [0, 180] finds views of strips flown the other way; [0, 90, 180, 270] any heading.
     query_rotations: list[int] = field(default_factory=lambda: [0])
+    # Geometric re-ranking (plugins/retrieval_anyloc/rerank.py): the first `rerank_candidates` real
+    # hits of the global search are re-ordered by RootSIFT matches verified by a fundamental
+    # matrix, then cut to top_k. <= top_k: off (the paper).
+    rerank_candidates: int = 0
+    rerank_max_keypoints: int = 2000
     db_augmentation: bool = True  # render views at midpoints of consecutive database poses
     image_size: int = 320  # long side images are resized to before description; 0 keeps the size
     # dense_sift backbone (DenseVLAD: RootSIFT on a dense grid at several scales)

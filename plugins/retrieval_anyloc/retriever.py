@@ -49,6 +49,7 @@ class AnyLocRetriever(Retriever):
         self.views: dict[str, list[View]] = {"real": [], "rendered": []}
         self.indexes: dict[str, DescriptorIndex] = {}
         self.stats: dict[str, Any] = {}
+        self._rerank_features: dict[str, tuple[Any, Any]] = {}  # database view name -> RootSIFT (computed on first use)
 
     # ----------------------------------------------------------------------------- description
     def aggregate(self, local: torch.Tensor) -> torch.Tensor:
@@ -85,6 +86,7 @@ class AnyLocRetriever(Retriever):
                 "retriever.db_augmentation=true renders extra database views: build() needs the scene and a "
                 "renderer (or set retriever.db_augmentation=false)"
             )
+        self._rerank_features = {}
         cache = DescriptorCache(cache_dir if self.cfg.cache else None)
         settings = {"backbone": self.backbone.settings(), "aggregation": self.cfg.aggregation}
         if self.cfg.aggregation == "gem":
@@ -188,11 +190,30 @@ class AnyLocRetriever(Retriever):
         # (nadir surveys fly neighbouring strips in opposite directions); dense descriptors are not
         # rotation invariant, so each turn is described and a view scores its best turn.
         descriptors = [self.describe(torch.rot90(query, k=angle // 90, dims=(0, 1))) for angle in self.cfg.query_rotations]
-        return self.search(torch.stack(descriptors))
+        if self.cfg.rerank_candidates <= self.cfg.top_k:
+            return self.search(torch.stack(descriptors))
+        return self._rerank(query, self.search(torch.stack(descriptors), k=self.cfg.rerank_candidates))
 
-    def search(self, descriptor: torch.Tensor) -> list[RetrievalHit]:
+    def _rerank(self, query: torch.Tensor, hits: list[RetrievalHit]) -> list[RetrievalHit]:
+        """The real hits re-ordered by verified matches with the query (ties: global score), cut to top_k;
+        rendered hits keep their order (they are rendered at build time only for description)."""
+        from .rerank import rootsift_features, verified_matches
+
+        query_features = rootsift_features(query, self.cfg.rerank_max_keypoints)
+        real = [hit for hit in hits if hit.source == "real"]
+        for hit in real:
+            if hit.view.name not in self._rerank_features:
+                self._rerank_features[hit.view.name] = rootsift_features(_load(hit.view), self.cfg.rerank_max_keypoints)
+        inliers = {hit.view.name: verified_matches(query_features, self._rerank_features[hit.view.name]) for hit in real}
+        ranked = sorted(real, key=lambda hit: (-inliers[hit.view.name], -hit.score))[: self.cfg.top_k]
+        rendered = [hit for hit in hits if hit.source != "real"][: self.cfg.top_k]
+        self.stats["last_rerank_inliers"] = inliers
+        return [RetrievalHit(hit.view, hit.score, rank) for rank, hit in enumerate(ranked)] + rendered
+
+    def search(self, descriptor: torch.Tensor, k: int | None = None) -> list[RetrievalHit]:
         """Hits for global descriptors ``[G]`` or ``[R, G]`` (a view scores its best row): real top-k,
-        then rendered top-k (each best first)."""
+        then rendered top-k (each best first); ``k`` defaults to ``top_k``."""
+        k = k or self.cfg.top_k
         hits: list[RetrievalHit] = []
         rows = descriptor.reshape(-1, descriptor.shape[-1])  # [R, G]
         for source in ("real", "rendered"):
@@ -201,10 +222,10 @@ class AnyLocRetriever(Retriever):
                 continue
             best: dict[int, float] = {}
             for row in rows:
-                scores, indices = index.search(row, self.cfg.top_k)
+                scores, indices = index.search(row, k)
                 for score, i in zip(scores.tolist(), indices.tolist()):
                     best[int(i)] = max(best.get(int(i), -math.inf), float(score))
-            ranked = sorted(best.items(), key=lambda item: (-item[1], item[0]))[: self.cfg.top_k]
+            ranked = sorted(best.items(), key=lambda item: (-item[1], item[0]))[:k]
             views = self.views[source]
             hits.extend(RetrievalHit(views[i], score, rank) for rank, (i, score) in enumerate(ranked))
         return hits
