@@ -20,8 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "data"))
 from colmap_layout import make_colmap_dataset  # noqa: E402 (the tiny hand-made colmap folder of tests/data)
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
+@pytest.fixture
+def tmp_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("LSGSFW_CACHE", str(tmp_path / "cache"))
 
 
@@ -39,6 +39,7 @@ def loc(tmp_path_factory) -> Localizer:
         return Localizer.from_config(["dataset=colmap", f"dataset.root={root}", "pipeline.phases=1"])
 
 
+@pytest.mark.usefixtures("tmp_cache")
 class TestFromConfig:
     def test_sets_up_threads_and_allocator_as_the_cli(self, scene, monkeypatch):
         kept = []
@@ -102,8 +103,10 @@ class TestLocalize:
 
 @pytest.mark.slow
 @pytest.mark.ci
-def test_same_pose_as_the_cli(tmp_path):
+def test_same_pose_as_the_cli(tmp_path, monkeypatch):
     """One query of the tiny benchmark, all three phases: the API gives the CLI's poses."""
+    # the run's cache (CI's LSGSFW_CACHE: the tiny benchmark is generated once for the e2e tests too)
+    monkeypatch.setenv("LSGSFW_CACHE", os.environ.get("LSGSFW_CACHE") or str(tmp_path / "cache"))
     overrides = ["dataset.preset=tiny", "refiner.iterations=10"]
     query = "frame_0003.jpg"
     run_dir = tmp_path / "run"
