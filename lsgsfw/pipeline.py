@@ -101,6 +101,8 @@ def check_config(cfg: DictConfig) -> None:
         if cfg[kind].get("name") in registry.names(kind):
             schemas[kind] = registry.get(kind, cfg[kind].name).schema
     check_choices(cfg, schemas)
+    if not 0 <= cfg.query.shard < cfg.query.num_shards:  # also checked by select_queries; here before the dataset loads
+        raise ConfigError(f"query.shard={cfg.query.shard} must be in [0, query.num_shards={cfg.query.num_shards})")
 
 
 def build_stages(cfg: DictConfig) -> Stages:

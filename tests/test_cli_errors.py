@@ -148,6 +148,7 @@ class TestSettings:
             ("refiner=nope", ["refiner=nope", "available: laplacian"]),
             ("refiner.iters=3", ["refiner.iters", "did you mean iterations?"]),
             ("dataset.preset=huge", ["dataset.preset=huge", "tiny", "small"]),
+            ("query.shard=3", ["query.shard=3", "query.num_shards=1"]),
         ],
     )
     def test_bad_value_is_refused_before_the_dataset_is_loaded(self, tmp_path, capsys, override, expected):
