@@ -7,7 +7,7 @@ defaults:
   - renderer: torch
   - retriever: anyloc
   - relpose: opencv
-  - searcher: photometric
+  - searcher: pnp
   - refiner: laplacian
   - optional experiment: null
   - _self_

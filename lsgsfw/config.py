@@ -51,6 +51,10 @@ class PipelineConfig:
     # A query whose final pose has a lower confidence (lsgsfw/verification.py: structure NCC of the
     # map rendered there against the query) is flagged as believed failed in results and report.
     min_confidence: float = 0.3
+    # A Phase-2 candidate whose search reports at least this confidence (SearchResult.diagnostics
+    # ["confidence"]; searcher=pnp: inliers / 100) is taken without searching the remaining
+    # candidates (retrieval puts the best-verified one first). inf: search every candidate.
+    accept_search_confidence: float = 1.0
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
     max_image_size: int = 0  # queries larger than this (long side) are downscaled, K with them; 0: keep

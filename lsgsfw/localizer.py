@@ -7,6 +7,7 @@ the viewing ray, Phase 3 refines the best searched pose photometrically.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -59,6 +60,7 @@ class Localizer:
     anchor_min_alpha: float = 0.5
     anchor_radius: int = 2
     min_confidence: float = 0.3  # below this the query is flagged as a (self-declared) failure
+    accept_search_confidence: float = math.inf  # a search result this confident ends the candidate loop
 
     def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
         """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
@@ -111,10 +113,20 @@ class Localizer:
         outcome.timings.setdefault("relpose", 0.0)
         outcome.timings.setdefault("search", 0.0)
         infos = [{"name": hit.view.name, "source": hit.source} for hit in hits]
-        problems = [self._search_problem(query, camera, hit, outcome, info) for hit, info in zip(hits, infos)]
+        # A searcher that needs no relative pose gets its problems built one at a time, so that the
+        # candidates after an accepted one are never rendered.
+        lazy = not getattr(self.stages.searcher, "uses_relative_pose", True)
+        problems = [None if lazy else self._search_problem(query, camera, hit, outcome, info) for hit, info in zip(hits, infos)]
         best: SearchResult | None = None
+        accepted = False
         for trusted in (True, False):
-            for problem, info in zip(problems, infos):
+            for index, (hit, info) in enumerate(zip(hits, infos)):
+                if accepted:
+                    info.setdefault("skipped", "an earlier candidate was accepted")
+                    continue
+                if lazy and "relpose_trusted" not in info:
+                    problems[index] = self._search_problem(query, camera, hit, outcome, info)
+                problem = problems[index]
                 if problem is None or info["relpose_trusted"] != trusted:
                     continue
                 t0 = time.perf_counter()
@@ -129,6 +141,10 @@ class Localizer:
                     outcome.timings["search"] += time.perf_counter() - t0
                 info["loss"] = float(result.loss)
                 if best is None or result.loss < best.loss:
+                    best = result
+                # the searcher's own confidence (e.g. PnP inliers) may make the other candidates unnecessary
+                if float(result.diagnostics.get("confidence", 0.0)) >= self.accept_search_confidence:
+                    info["accepted"] = accepted = True
                     best = result
             if best is not None:
                 break

@@ -206,7 +206,7 @@ def make_localizer(cfg: DictConfig, stages: Stages, scene) -> Localizer:
     """The per-query localizer with the ``pipeline`` settings of ``cfg``."""
     pipeline = cfg.pipeline
     return Localizer(stages, scene, phases=pipeline.phases, relpose_min_confidence=pipeline.relpose_min_confidence,
-                     min_confidence=pipeline.min_confidence,
+                     min_confidence=pipeline.min_confidence, accept_search_confidence=pipeline.accept_search_confidence,
                      anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius)
 
 

@@ -28,8 +28,10 @@ class AnyLocRetrieverConfig:
     query_rotations: list[int] = field(default_factory=lambda: [0])
     # Geometric re-ranking (plugins/retrieval_anyloc/rerank.py): the first `rerank_candidates` real
     # hits of the global search are re-ordered by RootSIFT matches verified by a fundamental
-    # matrix, then cut to top_k. <= top_k: off (the paper).
-    rerank_candidates: int = 0
+    # matrix, then cut to top_k. <= top_k: off (the paper). 12 on the survey family's dev seeds
+    # (benchmarks/retrieval_family.py): a view within half the altitude and 30 deg of the query
+    # among the top 3 for 31 of 32 queries of hills / city_low / highrise, against 21 of 32 without.
+    rerank_candidates: int = 12
     rerank_max_keypoints: int = 2000
     db_augmentation: bool = True  # render views at midpoints of consecutive database poses
     image_size: int = 320  # long side images are resized to before description; 0 keeps the size

@@ -38,5 +38,9 @@ def verified_matches(query: tuple[np.ndarray, np.ndarray], reference: tuple[np.n
     if len(pairs) < MIN_MATCHES:
         return 0
     pairs = np.asarray(pairs)
-    _, inliers = cv2.findFundamentalMat(query_xy[pairs[:, 0]], ref_xy[pairs[:, 1]], cv2.USAC_MAGSAC, threshold_px, 0.999, 2000)
+    a, b = query_xy[pairs[:, 0]], ref_xy[pairs[:, 1]]
+    try:
+        _, inliers = cv2.findFundamentalMat(a, b, cv2.USAC_MAGSAC, threshold_px, 0.999, 2000)
+    except cv2.error:  # OpenCV's USAC asserts on degenerate sets (e.g. the same image: no motion); a homography holds there
+        _, inliers = cv2.findHomography(a, b, cv2.RANSAC, threshold_px)
     return 0 if inliers is None else int(inliers.sum())

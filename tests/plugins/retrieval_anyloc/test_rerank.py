@@ -40,3 +40,9 @@ def test_rerank_orders_the_real_hits_by_verified_matches():
     assert [h.view.name for h in hits] == ["db_1", "db_4"]  # the two views of the query's place, nearest first
     inliers = retriever.stats["last_rerank_inliers"]
     assert len(inliers) == 5 and inliers["db_1"] >= inliers["db_4"] > max(inliers[n] for n in ("db_0", "db_2", "db_3"))
+
+
+def test_the_same_image_verifies_although_the_fundamental_matrix_is_degenerate():
+    renderer, camera = MockRenderer(detail=True), tiny_camera(160, 120)
+    features = rootsift_features(_view(renderer, camera, 0.0, 0.0, "q").image, 1000)
+    assert verified_matches(features, features) >= 0.9 * len(features[0])
