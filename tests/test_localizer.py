@@ -98,3 +98,17 @@ def test_structure_based_search_skips_the_relative_pose_and_every_pose_gets_a_co
     assert float(center_error(outcome.poses[2], gt)) < 0.05 and float(rotation_error_deg(outcome.poses[2], gt)) < 0.5
     assert outcome.diagnostics["confidence"] > 0.8 and outcome.diagnostics["believed_failed"] is False
     assert all(c["relpose_trusted"] for c in outcome.diagnostics["candidates"])
+
+
+def test_a_confident_search_result_ends_the_candidate_loop(setting):
+    renderer, camera, database, retriever = setting
+    stages = Stages(renderer, retriever, _component("relpose", "opencv"), _component("searcher", "pnp"), None)
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    query = renderer.render(None, camera, gt).rgb.float()
+    eager = Localizer(stages, ground_grid_scene(), phases=2, accept_search_confidence=0.05).localize(query, camera, QueryOutcome())
+    candidates = eager.diagnostics["candidates"]
+    searched = [c for c in candidates if "loss" in c]
+    assert len(searched) == 1 and searched[0]["accepted"]
+    assert all(c.get("skipped") for c in candidates if c is not searched[0] and "error" not in c)
+    thorough = Localizer(stages, ground_grid_scene(), phases=2).localize(query, camera, QueryOutcome())
+    assert sum("loss" in c for c in thorough.diagnostics["candidates"]) > 1
