@@ -270,7 +270,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     _write_json(run_dir / "summary.json", summary)
     estimated = write_estimated_model(run_dir, records, queries, InputModel.read(dataset.metadata.get("model_dir")))
     write_estimated_poses(run_dir / "estimated_poses.txt", estimated)
-    split_images = _split_images(records, queries, scene, stages, cfg.eval.num_split_images, run_dir)
+    split_images = _split_images(records, queries, scene, stages, cfg.eval.num_split_images)
     write_report(run_dir, records, summary, database_centers=np.load(run_dir / "database_centers.npy"), split_images=split_images)
     log.info("run directory: %s", run_dir)
     return summary
@@ -285,7 +285,7 @@ def _objective(summary: dict[str, Any]) -> float | None:
     return None if value is None else float(value)
 
 
-def _split_images(records, queries, scene, stages: Stages, count: int, run_dir: Path):
+def _split_images(records, queries, scene, stages: Stages, count: int):
     """(name, query, render at the final pose) for the first ``count`` localized queries."""
     by_name = {view.name: view for view in queries}
     out = []

@@ -16,18 +16,6 @@ def pixel_ray_camera(pixel: torch.Tensor, camera: Camera) -> torch.Tensor:
     return torch.stack([x, y, torch.ones_like(x)], -1)
 
 
-def project_points(points_world: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Pixels ``[N, 2]`` and depths ``[N]`` of world points ``[N, 3]``."""
-    pose = cam_from_world.to(points_world.dtype)
-    cam = points_world @ pose[:3, :3].T + pose[:3, 3]
-    K = camera.K.to(points_world.dtype)
-    z = cam[:, 2]
-    safe_z = torch.where(z.abs() < 1e-12, torch.full_like(z, 1e-12), z)
-    u = K[0, 0] * cam[:, 0] / safe_z + K[0, 2]
-    v = K[1, 1] * cam[:, 1] / safe_z + K[1, 2]
-    return torch.stack([u, v], -1), z
-
-
 def backproject_pixel(
     pixel: torch.Tensor,
     depth: torch.Tensor,

@@ -38,15 +38,6 @@ def scene_fingerprint(scene: GaussianScene) -> str:
     return digest.hexdigest()
 
 
-def file_fingerprint(path: Path) -> str:
-    """Digest of a file's content."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def cache_key(**parts: Any) -> str:
     """A short stable hash of ``parts`` (JSON-serialisable; tensors must be digested first)."""
     text = json.dumps(parts, sort_keys=True, default=str)

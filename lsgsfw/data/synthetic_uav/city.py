@@ -64,10 +64,6 @@ class Building:
     def footprint_area(self) -> float:
         return (self.x1 - self.x0) * (self.y1 - self.y0)
 
-    @property
-    def wall_area(self) -> float:
-        return 2 * ((self.x1 - self.x0) + (self.y1 - self.y0)) * self.height
-
 
 @dataclass
 class Box:
