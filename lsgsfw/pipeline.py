@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from .config_checks import check_choices, framework_schemas
 from .errors import ConfigError, UserError
 from .geometry import camera_center, center_error, rotation_error_deg
+from .io.atomic import write_json_atomic, write_text_atomic
 from .io.estimated_model import EstimatedPose, InputModel, write_estimated_model
 from .localizer import Localizer, QueryOutcome, StageError, Stages
 from .plugin import get_plugin_system
@@ -68,9 +69,7 @@ def claim_run_dir(run_dir: Path, cfg: DictConfig) -> None:
                 f"results are never mixed: use another output folder (hydra.run.dir=...) or delete it"
             )
         return
-    tmp = config_path.with_suffix(".tmp")
-    tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(current)))
-    tmp.replace(config_path)
+    write_text_atomic(config_path, OmegaConf.to_yaml(OmegaConf.create(current)))
 
 
 def _diff_keys(a: Any, b: Any, prefix: str = "") -> set[str]:
@@ -180,9 +179,7 @@ def write_estimated_poses(path: Path, estimated: list[EstimatedPose]) -> None:
     for pose in estimated:
         values = " ".join(f"{v:.12g}" for v in [*pose.qvec, *pose.tvec])
         lines += [f"{pose.image_id} {values} {pose.camera_id} {pose.name}", ""]
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(path)
+    write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def _progress(iterable, enabled: bool, total: int):
@@ -267,7 +264,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     summary = summarize(records, thresholds=[list(t) for t in cfg.eval.thresholds], pass_threshold=tuple(cfg.eval.pass_threshold))
     summary["setup_seconds"] = setup
     summary["objective"] = _objective(summary)
-    _write_json(run_dir / "summary.json", summary)
+    write_json_atomic(run_dir / "summary.json", summary, indent=2, default=float)
     estimated = write_estimated_model(run_dir, records, queries, InputModel.read(dataset.metadata.get("model_dir")))
     write_estimated_poses(run_dir / "estimated_poses.txt", estimated)
     split_images = _split_images(records, queries, scene, stages, cfg.eval.num_split_images)
@@ -303,11 +300,3 @@ def _split_images(records, queries, scene, stages: Stages, count: int):
             render = stages.renderer.render(scene, view.camera, pose).rgb.clamp(0, 1)
         out.append((view.name, view.load_image().numpy(), render.float().numpy()))
     return out
-
-
-def _write_json(path: Path, data: Any) -> None:
-    import json
-
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=float))
-    tmp.replace(path)

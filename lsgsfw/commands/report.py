@@ -27,6 +27,7 @@ from ..eval.records import to_json_line
 from ..eval.report import overview_table, write_comparison_report, write_report
 from ..eval.summary import DEFAULT_PASS_THRESHOLD, DEFAULT_THRESHOLDS, summarize
 from ..eval.tables import phase_median_table, phase_recall_table
+from ..io.atomic import write_text_atomic
 
 SUMMARY_FILE = "summary.json"
 COMPARISON_FILE = "comparison.json"
@@ -71,10 +72,9 @@ def _unit(config: dict | None) -> str:
     return unit if isinstance(unit, str) and unit else "m"
 
 
-def write_json_atomic(path: Path, payload) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(json.loads(to_json_line(payload)), indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+def write_plain_json(path: Path, payload) -> None:
+    """``payload`` as indented JSON, NaN written as null (as in ``results.jsonl``), atomically."""
+    write_text_atomic(path, json.dumps(json.loads(to_json_line(payload)), indent=2) + "\n")
 
 
 def load_database_centers(run_dir: Path) -> np.ndarray | None:
@@ -94,7 +94,7 @@ def report_group(group: RunGroup, out_dir: Path | None = None) -> tuple[dict, Pa
     target.mkdir(parents=True, exist_ok=True)
     thresholds, pass_threshold = _eval_settings(group.config, run_dir)
     summary = summarize(group.records, thresholds, pass_threshold)
-    write_json_atomic(target / SUMMARY_FILE, summary)
+    write_plain_json(target / SUMMARY_FILE, summary)
     report = write_report(
         target,
         group.records,
@@ -186,7 +186,7 @@ def main(argv: list[str]) -> int:
     print(overview_table(rows, thresholds, unit))
     if out_dir is not None:
         report = write_comparison_report(out_dir, rows, thresholds, unit, title=f"Comparison of {len(rows)} runs")
-        write_json_atomic(Path(out_dir) / COMPARISON_FILE, {"thresholds": thresholds, "rows": rows})
+        write_plain_json(Path(out_dir) / COMPARISON_FILE, {"thresholds": thresholds, "rows": rows})
         print(f"wrote {report} and {Path(out_dir) / COMPARISON_FILE}")
     return 0
 

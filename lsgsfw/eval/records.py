@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ..io.atomic import write_text_atomic
+
 RESULTS_FILE = "results.jsonl"
 # the pipeline's copy of the result-determining config first, then Hydra's full job config
 CONFIG_FILES = ("run_config.yaml", "config.yaml", ".hydra/config.yaml")
@@ -110,14 +112,7 @@ def load_records(path: str | Path) -> list[dict]:
 
 def write_records(path: str | Path, records: list[dict]) -> None:
     """Write ``records`` as a fresh ``results.jsonl`` atomically (temporary file + rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as handle:
-        for record in records:
-            handle.write(to_json_line(record))
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    write_text_atomic(path, "".join(to_json_line(record) for record in records), fsync=True)
 
 
 def make_record(

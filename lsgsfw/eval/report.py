@@ -13,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..io.atomic import write_text_atomic
 from .plots import make_split_image, plot_pass_rate, plot_pass_rate_curves, plot_top_view, save_png
 from .summary import recall_of, threshold_label
 from .tables import (
@@ -175,14 +176,8 @@ def write_report(
             lines += [f"**{escape_cell(png.stem)}**", "", f"![{escape_cell(png.stem)}]({_link(png, run_dir)})", ""]
 
     report_path = run_dir / REPORT_FILE
-    _write_text_atomic(report_path, "\n".join(lines))
+    write_text_atomic(report_path, "\n".join(lines))
     return report_path
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -307,7 +302,7 @@ def write_comparison_report(out_dir: Path, rows: Sequence[dict], thresholds: Seq
         png = plot_pass_rate_curves(curves, out_dir / PLOTS_DIR / "pass_rate.png")
         text += f"\n## Pass rate vs refinement iteration\n\n![pass rate vs iteration]({_link(png, out_dir)})\n"
     path = out_dir / REPORT_FILE
-    _write_text_atomic(path, text)
+    write_text_atomic(path, text)
     return path
 
 

@@ -7,6 +7,7 @@
 - :mod:`.transforms_json`: NeRF ``transforms.json`` (``read_transforms_json``, ``write_transforms_json``)
 - :mod:`.query_list`: hloc ``query_list_with_intrinsics.txt`` (``read_query_list``, ``write_query_list``)
 - :mod:`.image_loader`: lazy, picklable image loaders for views
+- :mod:`.atomic`: write-then-rename (``write_text_atomic``, ``write_json_atomic``, ``replacing``)
 - :mod:`.errors`: ``FormatError`` — every message names the file and the problem
 """
 

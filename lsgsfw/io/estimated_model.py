@@ -20,6 +20,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from ..types import Camera, View
+from .atomic import write_text_atomic
 from .colmap import ColmapCamera, ColmapImage, write_model
 
 ESTIMATED_MODEL_DIR = "estimated_model"
@@ -112,9 +113,7 @@ def write_estimated_model(
     images = {e.image_id: ColmapImage(e.image_id, np.array(e.qvec), np.array(e.tvec), e.camera_id, e.name) for e in estimated}
     write_model(out_dir / ESTIMATED_MODEL_DIR, cameras, images, {}, ext=".txt")
     lines = [f"{e.name} " + " ".join(f"{v:.17g}" for v in [*e.qvec, *e.tvec]) for e in estimated]
-    tmp = out_dir / (HLOC_RESULTS_FILE + ".tmp")
-    tmp.write_text("".join(line + "\n" for line in lines))
-    tmp.replace(out_dir / HLOC_RESULTS_FILE)
+    write_text_atomic(out_dir / HLOC_RESULTS_FILE, "".join(line + "\n" for line in lines))
     return estimated
 
 

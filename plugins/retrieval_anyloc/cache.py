@@ -11,6 +11,7 @@ from typing import Any, Sequence
 
 import torch
 
+from lsgsfw.io.atomic import replacing
 from lsgsfw.types import GaussianScene, View
 
 log = logging.getLogger(__name__)
@@ -72,6 +73,5 @@ class DescriptorCache:
         if path is None:
             return
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        torch.save({**data, "key": key}, tmp)
-        os.replace(tmp, path)  # atomic: a parallel run never reads half a file
+        with replacing(path, suffix=f".tmp{os.getpid()}") as tmp:  # a parallel run never reads half a file
+            torch.save({**data, "key": key}, tmp)
