@@ -199,11 +199,13 @@ class Localizer:
         result = self.stages.refiner.refine(query, camera, init_cam_from_world, self.scene, self.stages.renderer)
         outcome.timings["refine"] = time.perf_counter() - t0
         outcome.diagnostics["refine"] = {"stop_reason": result.stop_reason, "iterations": int(result.pose_history.shape[0]),
-                                         "best_loss": float(result.best_loss), **_jsonable(result.diagnostics)}
+                                         "best_loss": float(result.best_loss), **_serialisable_diagnostics(result.diagnostics)}
         return result
 
 
-def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
+def _serialisable_diagnostics(values: dict[str, Any]) -> dict[str, Any]:
+    """The entries of a stage's diagnostics that a record can hold: tensors of up to 64 values as
+    lists (larger ones as None), JSON types as they are; anything else is left out."""
     out = {}
     for key, value in values.items():
         if isinstance(value, torch.Tensor):

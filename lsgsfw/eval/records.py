@@ -8,7 +8,6 @@ of a query written twice (a resumed run may redo a query).
 from __future__ import annotations
 
 import json
-import math
 import os
 import warnings
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..io.atomic import write_text_atomic
+from ..io.jsonable import jsonable
 
 RESULTS_FILE = "results.jsonl"
 # the pipeline's copy of the result-determining config first, then Hydra's full job config
@@ -34,21 +34,10 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def _nan_to_none(value: Any) -> Any:
-    """Replace NaN/inf floats by None (strict JSON has no NaN)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _nan_to_none(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_nan_to_none(v) for v in value]
-    return value
-
-
 def to_json_line(record: dict) -> str:
     """One record as a single JSON line (no NaN, no embedded newline), ending in ``\\n``."""
     plain = json.loads(json.dumps(record, default=_json_default))  # numpy/torch -> plain values
-    return json.dumps(_nan_to_none(plain), allow_nan=False, separators=(",", ":")) + "\n"
+    return json.dumps(jsonable(plain), allow_nan=False, separators=(",", ":")) + "\n"
 
 
 def append_record(path: str | Path, record: dict) -> None:

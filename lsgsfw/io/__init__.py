@@ -8,6 +8,7 @@
 - :mod:`.query_list`: hloc ``query_list_with_intrinsics.txt`` (``read_query_list``, ``write_query_list``)
 - :mod:`.image_loader`: lazy, picklable image loaders for views
 - :mod:`.atomic`: write-then-rename (``write_text_atomic``, ``write_json_atomic``, ``replacing``)
+- :mod:`.jsonable`: plain JSON values of nested results (``jsonable``: numpy scalars, NaN as None)
 - :mod:`.errors`: ``FormatError`` — every message names the file and the problem
 """
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ import torch
 
 from ...geometry import pose_to_qvec_tvec
 from ...interfaces import Renderer
+from ...io.jsonable import jsonable
 from ...types import Camera, GaussianScene
 from .city import LABEL_FLOATER, LABEL_NAMES, SH_C0, City, build_city
 from .degrade import DegradedMap, degrade_map, flag_challenging, photometric_variation, place_bad_regions
@@ -246,7 +246,7 @@ def generate_synthetic_uav(
             "spacing_m": city.spacing,
         },
         "map_degradation": {**degraded.stats, "bad_region_centres": degraded.region_centres.round(3).tolist(), "bad_region_radius": degraded.region_radius},
-        "layout": _jsonable(city.layout.summary()),
+        "layout": jsonable(city.layout.summary()),
         "renderer": _renderer_info(renderer),
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }
@@ -258,16 +258,4 @@ def _renderer_info(renderer: Renderer) -> dict[str, Any]:
     """Which renderer made the images, with its options (provenance; not part of the cache key)."""
     cfg = getattr(renderer, "cfg", None)
     config = dataclasses.asdict(cfg) if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type) else {}
-    return {"class": f"{type(renderer).__module__}.{type(renderer).__qualname__}", "config": _jsonable(config)}
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    return {"class": f"{type(renderer).__module__}.{type(renderer).__qualname__}", "config": jsonable(config)}
