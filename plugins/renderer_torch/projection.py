@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import torch
 
+from .composite import ALPHA_MIN  # culling drops what compositing would skip
 from .ewa import ProjectRows
 from .sh import ShColorRows
 
-ALPHA_MIN = 1.0 / 255.0  # fragments below this opacity are skipped
 EXTENT_MAX_SIGMA = math.sqrt(2.0 * math.log(255.0))  # extent where opacity 1 falls to 1/255 (3.33 sigma)
 
 

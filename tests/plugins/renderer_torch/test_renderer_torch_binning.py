@@ -9,8 +9,6 @@ from lsgsfw_plugins.renderer_torch.projection import ProjectedGaussians
 from lsgsfw_plugins.renderer_torch.rasterize import _ellipse_touches_tile, bin_tiles
 from lsgsfw_plugins.renderer_torch.sorting import argsort_distinct, depth_order, sort_distinct, stable_argsort_small
 
-ALPHA_MIN = 1.0 / 255.0
-
 
 def random_ellipses(n: int, seed: int, size: float = 40.0) -> ProjectedGaussians:
     """``n`` screen-space Gaussians over a ``size`` px square: thin, tilted, round, large and small."""
