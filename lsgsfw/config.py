@@ -76,6 +76,9 @@ class DatasetConfig:
     name: str = MISSING
     query_every: int = 3  # paper's split: names sorted, every third image is a query
     query_offset: int = 0  # which image of each group of `query_every` is the query
+    # length unit of the poses, for reports and plots; null: what the dataset says (synthetic_uav:
+    # m), else m. A COLMAP model has the scale of its reconstruction: set it when that is not metres
+    unit: Optional[str] = None
 
 
 @dataclass

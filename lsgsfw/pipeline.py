@@ -34,7 +34,7 @@ from .types import View
 log = logging.getLogger("lsgsfw")
 
 #: keys that do not change results: a resumed run may differ in these
-NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "query.retry_failed", "eval")
+NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "query.retry_failed", "eval", "dataset.unit")
 #: the stage kinds of a run's config, in the order they are built
 STAGE_KINDS = ("renderer", "retriever", "relpose", "searcher", "refiner")
 
@@ -264,11 +264,13 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     summary = summarize(records, thresholds=[list(t) for t in cfg.eval.thresholds], pass_threshold=tuple(cfg.eval.pass_threshold))
     summary["setup_seconds"] = setup
     summary["objective"] = _objective(summary)
+    summary["unit"] = unit = run_unit(cfg.dataset, dataset.metadata)
     write_json_atomic(run_dir / "summary.json", summary, indent=2, default=float)
     estimated = write_estimated_model(run_dir, records, queries, InputModel.read(dataset.metadata.get("model_dir")))
     write_estimated_poses(run_dir / "estimated_poses.txt", estimated)
     split_images = _split_images(records, queries, scene, stages, cfg.eval.num_split_images)
-    write_report(run_dir, records, summary, database_centers=np.load(run_dir / "database_centers.npy"), split_images=split_images)
+    write_report(run_dir, records, summary, database_centers=np.load(run_dir / "database_centers.npy"), split_images=split_images,
+                 unit=unit, database_poses=_database_poses(dataset.database))
     log.info("run directory: %s", run_dir)
     return summary
 
@@ -282,11 +284,35 @@ def _objective(summary: dict[str, Any]) -> float | None:
     return None if value is None else float(value)
 
 
+def run_unit(dataset_cfg: DictConfig, metadata: dict[str, Any]) -> str:
+    """The length unit of reports: ``dataset.unit``, else the dataset's own (metadata ``unit``), else m."""
+    return dataset_cfg.get("unit") or metadata.get("unit") or "m"
+
+
+def _database_poses(database: list[View]) -> list[tuple[list[float], list[float]]]:
+    """(qvec wxyz, tvec) of each database view, for the top view's frustums."""
+    from .geometry import pose_to_qvec_tvec
+
+    return [pose_to_qvec_tvec(view.cam_from_world.double()) for view in database]
+
+
+def worst_first(records: list[dict]) -> list[dict]:
+    """Records with a pose, the largest final error first: translation, then rotation error of the
+    last phase; records without errors (no ground truth) follow, by name."""
+    from .eval.metrics import phase_errors
+
+    def key(record):
+        errors = phase_errors(record, max(record["phases"], key=int))
+        return (0, -errors[1], -errors[0], record["name"]) if errors else (1, 0.0, 0.0, record["name"])
+
+    return sorted((r for r in records if r.get("phases")), key=key)
+
+
 def _split_images(records, queries, scene, stages: Stages, count: int):
-    """(name, query, render at the final pose) for the first ``count`` localized queries."""
+    """(name, query, render at the final pose) for the ``count`` localized queries of largest final error."""
     by_name = {view.name: view for view in queries}
     out = []
-    for record in sorted(records, key=lambda r: r["name"]):
+    for record in worst_first(records):
         if len(out) >= count:
             break
         if not record["phases"] or record["name"] not in by_name:

@@ -65,10 +65,16 @@ def _eval_settings(config: dict | None, run_dir: Path | None = None) -> tuple[li
     return thresholds, pass_threshold
 
 
-def _unit(config: dict | None) -> str:
-    """Translation unit for the tables: metres unless the dataset says otherwise."""
+def _unit(config: dict | None, run_dir: Path | None = None) -> str:
+    """Translation unit for the tables: the run config's ``dataset.unit``, else the unit the run's
+    summary.json recorded (the pipeline resolves it from the dataset), else metres."""
     dataset = (config or {}).get("dataset") or {}
     unit = dataset.get("unit")
+    if not (isinstance(unit, str) and unit) and run_dir is not None and (run_dir / SUMMARY_FILE).is_file():
+        try:
+            unit = json.loads((run_dir / SUMMARY_FILE).read_text(encoding="utf-8")).get("unit")
+        except (ValueError, AttributeError):
+            unit = None
     return unit if isinstance(unit, str) and unit else "m"
 
 
@@ -93,14 +99,16 @@ def report_group(group: RunGroup, out_dir: Path | None = None) -> tuple[dict, Pa
     target = Path(out_dir) if out_dir is not None else run_dir
     target.mkdir(parents=True, exist_ok=True)
     thresholds, pass_threshold = _eval_settings(group.config, run_dir)
+    unit = _unit(group.config, run_dir)
     summary = summarize(group.records, thresholds, pass_threshold)
+    summary["unit"] = unit
     write_plain_json(target / SUMMARY_FILE, summary)
     report = write_report(
         target,
         group.records,
         summary,
         database_centers=load_database_centers(run_dir),
-        unit=_unit(group.config),
+        unit=unit,
         split_dir=run_dir / "split",
         title=run_dir.name if len(group.folders) == 1 else f"{run_dir.name} (+{len(group.folders) - 1} shards)",
     )
@@ -157,7 +165,7 @@ def main(argv: list[str]) -> int:
         if out_dir is None and len(group.folders) > 1:  # merged shards: report next to them, not in one shard
             out_dir = Path(os.path.commonpath([str(f.path) for f in group.folders]))
         summary, report = report_group(group, out_dir)
-        unit = _unit(group.config)
+        unit = _unit(group.config, group.folders[0].path)
         if summary["phases"]:
             print(phase_recall_table(summary, unit))
             print(phase_median_table(summary, unit))
@@ -182,7 +190,7 @@ def main(argv: list[str]) -> int:
             }
         )
     thresholds, _ = _eval_settings(groups[0].config, groups[0].folders[0].path)
-    unit = _unit(groups[0].config)
+    unit = _unit(groups[0].config, groups[0].folders[0].path)
     print(overview_table(rows, thresholds, unit))
     if out_dir is not None:
         report = write_comparison_report(out_dir, rows, thresholds, unit, title=f"Comparison of {len(rows)} runs")

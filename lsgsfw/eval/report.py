@@ -13,8 +13,16 @@ from typing import Sequence
 
 import numpy as np
 
-from ..io.atomic import write_text_atomic
-from .plots import make_split_image, plot_pass_rate, plot_pass_rate_curves, plot_top_view, save_png
+from ..io.atomic import write_json_atomic, write_text_atomic
+from .plots import (
+    error_cdfs,
+    make_split_image,
+    plot_error_cdf,
+    plot_pass_rate,
+    plot_pass_rate_curves,
+    plot_top_view,
+    save_png,
+)
 from .summary import recall_of, threshold_label
 from .tables import (
     PHASE_ROW_NAMES,
@@ -112,12 +120,16 @@ def write_report(
     unit: str = "m",
     split_dir: Path | None = None,
     title: str | None = None,
+    database_poses: Sequence[tuple[Sequence[float], Sequence[float]]] = (),
 ) -> Path:
     """Write ``run_dir/report.md`` and its PNG plots (``run_dir/plots/``); returns the report path.
 
     ``split_images`` are ``(query name, query [H,W,3], render [H,W,3])`` triples, saved as diagonal
     split PNGs under ``split_dir`` (default ``run_dir/split``); the report embeds every PNG found
     there, so images the pipeline saved itself are linked too. ``unit`` names the translation unit.
+    ``database_poses`` ((qvec, tvec) pairs) draw the database as frustums in the top view; without
+    them ``database_centers`` ``[N, 3]`` are dots. ``plots/error_cdf.json`` holds the data of the
+    error CDF plot (:func:`lsgsfw.eval.plots.error_cdfs`).
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -143,6 +155,8 @@ def write_report(
             f"## Pass rate vs refinement iteration at ({curve['rotation_deg']:g}°, {curve['center']:g}{unit})",
             "",
             f"{curve['num_with_history']} of {curve['num_queries']} scored queries have a refinement history.",
+            "The curve follows the pose after each iteration; the refiner returns its best-loss pose, whose pass rate "
+            "is the last point (the dot, column `returned`) and equals the Phase 1+2+3 recall at this threshold.",
             "",
             pass_rate_table(curve),
             f"![pass rate vs iteration]({_link(pass_png, run_dir)})",
@@ -157,13 +171,18 @@ def write_report(
     lines += [failed_table(failed) if failed else "None.", ""]
     lines += _self_check_section(summary)
 
-    top_png = plot_top_view(records, plots_dir / "top_view.png", database_centers)
+    lines += _error_cdf_section(records, plots_dir, run_dir, unit)
+    pass_center = (summary.get("pass_threshold") or [None, None])[1]
+    top_png = plot_top_view(records, plots_dir / "top_view.png", database_centers, database_poses=database_poses,
+                            unit=unit, pass_center=pass_center)
     if top_png is not None:
         lines += [
             "## Top view",
             "",
-            "Database camera centres (grey), query ground truth (green), estimates (red crosses) joined to "
-            "their ground truth by error lines, one panel per phase.",
+            "One column per phase. Upper row: cameras as frustums whose tick points to the top of their image — "
+            "database (grey), query ground truth (green), estimates (red) joined to their ground truth by error lines. "
+            f"Lower row: each estimate's x-y error ({unit}) around its ground truth, zoomed to the errors "
+            "(dashed: the pass threshold; the worst query is named).",
             "",
             f"![top view]({_link(top_png, run_dir)})",
             "",
@@ -171,13 +190,28 @@ def write_report(
 
     split_pngs = sorted(split_dir.glob("*.png")) if split_dir.is_dir() else []
     if split_pngs:
-        lines += ["## Query vs render (diagonal split)", "", "Lower-left: query; upper-right: render at the estimated pose.", ""]
+        lines += ["## Query vs render (diagonal split)", "",
+                  "The queries with the largest final error (translation, then rotation). "
+                  "Lower-left: query; upper-right: render at the estimated pose.", ""]
         for png in split_pngs:
             lines += [f"**{escape_cell(png.stem)}**", "", f"![{escape_cell(png.stem)}]({_link(png, run_dir)})", ""]
 
     report_path = run_dir / REPORT_FILE
     write_text_atomic(report_path, "\n".join(lines))
     return report_path
+
+
+def _error_cdf_section(records: list[dict], plots_dir: Path, run_dir: Path, unit: str) -> list[str]:
+    """The error CDF plot per phase and its data (``plots/error_cdf.json``); nothing without errors."""
+    cdfs = error_cdfs(records)
+    png = plot_error_cdf(cdfs, plots_dir / "error_cdf.png", unit)
+    if png is None:
+        return []
+    write_json_atomic(plots_dir / "error_cdf.json", cdfs, indent=1)
+    return ["## Error distribution", "",
+            f"Cumulative share of the scored queries under a rotation / translation ({unit}) error, per phase; "
+            "failed queries never arrive, so a curve ends below 100 % when some failed.", "",
+            f"![error CDF]({_link(png, run_dir)})", ""]
 
 
 # --------------------------------------------------------------------------------------------------

@@ -59,12 +59,21 @@ def _phase_summary(records: list[dict], scored: list[dict], phase: str, threshol
     }
 
 
+#: the phase whose pose the refiner returns (the pass-rate curve's last point)
+REFINED_PHASE = "3"
+
+
 def pass_rate_curve(records: list[dict], pass_threshold: Sequence[float]) -> dict | None:
     """Fraction of scored queries within ``pass_threshold`` after each refinement iteration.
 
     Entry ``t`` uses element ``t`` of each record's ``refine_history``; a history shorter than the
     longest one (early stop) keeps its last pose. Failed queries and scored queries without history
     are misses. None when no record has a history.
+
+    The history is the pose *after each iteration*, while the refiner returns its best-loss pose:
+    ``returned_pass_rate`` is the pass rate of the returned (phase 3) poses, counted as the recall
+    of that phase is, so it equals the final recall at ``pass_threshold``; plots and tables draw it
+    as the curve's last point.
     """
     rot_thr, center_thr = float(pass_threshold[0]), float(pass_threshold[1])
     scored = scored_records(records)
@@ -96,7 +105,17 @@ def pass_rate_curve(records: list[dict], pass_threshold: Sequence[float]) -> dic
         "num_with_history": sum(h is not None for h in histories),
         "iterations": list(range(num_iterations)),
         "pass_rate": [count / len(scored) for count in passes],
+        "returned_pass_rate": _returned_pass_rate(scored, rot_thr, center_thr),
     }
+
+
+def _returned_pass_rate(scored: list[dict], rot_thr: float, center_thr: float) -> float:
+    """Fraction of ``scored`` whose returned (phase 3) pose is within both thresholds."""
+    hits = 0
+    for record in scored:
+        errors = phase_errors(record, REFINED_PHASE)
+        hits += errors is not None and is_hit(*errors, rot_thr, center_thr)
+    return hits / len(scored)
 
 
 def _num(value) -> float | None:

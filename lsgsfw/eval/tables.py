@@ -68,7 +68,8 @@ def phase_median_table(summary: dict, unit: str = "m") -> str:
 
 
 def pass_rate_table(curve: dict, num_columns: int = 6) -> str:
-    """Pass rate (%) at a few evenly spaced iterations (always the first and the last)."""
+    """Pass rate (%) at a few evenly spaced iterations (always the first and the last), then of the
+    returned pose when the curve has it."""
     iterations = curve["iterations"]
     count = len(iterations)
     if count <= num_columns:
@@ -77,6 +78,9 @@ def pass_rate_table(curve: dict, num_columns: int = 6) -> str:
         picks = sorted({round(i * (count - 1) / (num_columns - 1)) for i in range(num_columns)})
     header = ["Iteration"] + [str(iterations[i]) for i in picks]
     rows = [["Pass rate (%)"] + [fmt_percent(curve["pass_rate"][i]) for i in picks]]
+    if curve.get("returned_pass_rate") is not None:  # the best-loss pose the refiner returns
+        header.append("returned")
+        rows[0].append(fmt_percent(curve["returned_pass_rate"]))
     return markdown_table(header, rows)
 
 

@@ -138,4 +138,5 @@ def load_synthetic_uav(cfg: Any, renderer: Any = None) -> Dataset:
         "units": meta["units"],
         "num_challenging": meta["num_challenging"],
     }
+    dataset.metadata["unit"] = "m" if meta["units"] == "metres" else str(meta["units"])
     return dataset
