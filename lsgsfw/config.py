@@ -91,6 +91,9 @@ class ColmapDatasetConfig(DatasetConfig):
     images: str = "images"
     query_list: Optional[str] = None  # hloc query_list_with_intrinsics.txt: queries without poses
     max_image_size: int = 0  # long side; 0 keeps the original size
+    # at load, render 3 database views at 64 px and warn (with the PSNR) when the map does not line
+    # up with their photos: a map outside the model's frame (lsgsfw/data/map_check.py)
+    map_check: bool = True
 
 
 @dataclass
@@ -120,6 +123,7 @@ class TransformsJsonDatasetConfig(DatasetConfig):
     transforms: str = "transforms.json"  # relative to root; file_path entries are relative to its folder
     map: Optional[str] = None  # default: root/map.ply or root/point_cloud/iteration_*/point_cloud.ply
     max_image_size: int = 0  # long side; 0 keeps the original size
+    map_check: bool = True  # warn when the map does not line up with the frames' poses (as dataset=colmap)
 
 
 @dataclass

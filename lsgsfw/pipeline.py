@@ -34,7 +34,7 @@ from .types import View
 log = logging.getLogger("lsgsfw")
 
 #: keys that do not change results: a resumed run may differ in these
-NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "query.retry_failed", "eval", "dataset.unit")
+NON_RESULT_KEYS = ("progress", "output_dir", "query.limit", "query.retry_failed", "eval", "dataset.unit", "dataset.map_check")
 #: the stage kinds of a run's config, in the order they are built
 STAGE_KINDS = ("renderer", "retriever", "relpose", "searcher", "refiner")
 

@@ -194,7 +194,9 @@ def load_colmap_dataset_dir(
 def load_colmap_dataset(cfg: Any) -> Dataset:
     """``dataset=colmap``: :func:`load_colmap_dataset_dir` with the fields of ``ColmapDatasetConfig``.
 
-    Relative paths are taken from the directory the command was started in.
+    Relative paths are taken from the directory the command was started in. With
+    ``dataset.map_check`` a map that does not line up with the model is warned about
+    (:mod:`lsgsfw.data.map_check`).
     """
     from omegaconf import MissingMandatoryValue
 
@@ -202,7 +204,7 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
         root = cfg.root
     except MissingMandatoryValue as e:
         raise ValueError("dataset=colmap needs the dataset folder: add dataset.root=DIR") from e
-    return load_colmap_dataset_dir(
+    dataset = load_colmap_dataset_dir(
         root=_absolute(root),
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),
@@ -212,6 +214,11 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
         name=str(cfg.name),
         images=str(cfg.images),
     )
+    if getattr(cfg, "map_check", True):
+        from .map_check import check_map_alignment
+
+        check_map_alignment(dataset, f"the COLMAP model {dataset.metadata['model_dir']}")
+    return dataset
 
 
 def _map_path(map_value: str | None) -> Path | None:

@@ -88,7 +88,7 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
         root = cfg.root
     except MissingMandatoryValue as e:
         raise ValueError("dataset=transforms_json needs the capture folder: add dataset.root=DIR") from e
-    return load_transforms_json_dataset_dir(
+    dataset = load_transforms_json_dataset_dir(
         root=_absolute(root),
         transforms=str(cfg.transforms),
         map_path=_map_path(cfg.map),
@@ -97,6 +97,11 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
         max_image_size=int(cfg.max_image_size),
         name=str(cfg.name),
     )
+    if getattr(cfg, "map_check", True):
+        from .map_check import check_map_alignment
+
+        check_map_alignment(dataset, f"the poses of {dataset.metadata['transforms']}")
+    return dataset
 
 
 __all__ = ["load_transforms_json_dataset", "load_transforms_json_dataset_dir"]
