@@ -14,11 +14,12 @@ defaults:
 
 hydra:
   run:
-    # deterministic, so that re-running the same command resumes in the same folder
-    dir: outputs/${experiment_name}_${dataset.name}/${hydra.job.override_dirname}
+    # deterministic, so that re-running the same command resumes in the same folder; the name is
+    # Hydra's override_dirname with path values shortened to their last part and a hash (lsgsfw/run_names.py)
+    dir: outputs/${experiment_name}_${dataset.name}/${lsgsfw_run_name:${hydra.overrides.task},${hydra.job.config.override_dirname.exclude_keys}}
   sweep:
     dir: multirun/${dataset.name}
-    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+    subdir: ${hydra.job.num}_${lsgsfw_run_name:${hydra.overrides.task},${hydra.job.config.override_dirname.exclude_keys}}
   job:
     name: lsgsfw  # the job's log file is lsgsfw.log (Hydra would name it after the module, cli)
     chdir: false

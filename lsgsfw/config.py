@@ -150,6 +150,9 @@ def store_framework_configs() -> None:
     """Store the framework's schemas in Hydra's ConfigStore (idempotent)."""
     from hydra.core.config_store import ConfigStore
 
+    from .run_names import register_run_name_resolver
+
+    register_run_name_resolver()  # conf/config.yaml names run folders with it
     cs = ConfigStore.instance()
     cs.store(name="lsgsfw_base", node=LocalizeConfig)
     # the dataset schemas are stored by the registry, as the dataset_builtin plugin adds them
