@@ -39,7 +39,9 @@ class PipelineConfig:
     """Settings of the three-phase pipeline that are not owned by one stage."""
 
     phases: int = choice(3, (1, 2, 3))  # 1: retrieval only, 2: + relpose and search, 3: + refinement
-    device: str = "cpu"
+    # Only the CPU for now: renderer=torch sorts and bins on the host. Any other value is refused at
+    # composition with the valid ones (a CUDA path comes with the gsplat renderer, issue 15).
+    device: str = choice("cpu", ("cpu",))
     # torch intra-op threads per process. 1 by default: the hot path is many small ops, where
     # extra threads cost more than they give, and an oversubscribed machine makes spinning threads
     # 10-50x slower. Parallelise over queries/jobs instead (joblib launcher, sharding). 0: torch default.
@@ -57,7 +59,6 @@ class PipelineConfig:
     accept_search_confidence: float = 1.0
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
-    max_image_size: int = 0  # queries larger than this (long side) are downscaled, K with them; 0: keep
 
 
 @dataclass

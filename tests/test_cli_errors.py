@@ -227,3 +227,15 @@ def test_the_command_line_exits_with_2_and_one_line(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip() == f"lsgsfw localize: {missing}: dataset folder not found (dataset.root)"
+
+
+def test_a_device_other_than_the_cpu_is_refused_with_the_valid_values(tmp_path):
+    from lsgsfw.config_checks import check_choices
+    from lsgsfw.config import PipelineConfig
+    from lsgsfw.errors import ConfigError
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.create({"pipeline": OmegaConf.structured(PipelineConfig(device="cuda"))})
+    with pytest.raises(ConfigError, match=r"pipeline.device=cuda.*cpu"):
+        check_choices(cfg, {"pipeline": PipelineConfig})
+    assert not hasattr(PipelineConfig(), "max_image_size")  # dead: dataset.max_image_size does it
