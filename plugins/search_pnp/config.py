@@ -15,8 +15,12 @@ class PnPSearchConfig:
     """
 
     name: str = "pnp"
-    max_keypoints: int = 4000
-    contrast_threshold: float = 0.02  # renders of a trained map are smoother than photos
+    # 8000 keypoints down to contrast 0.01: renders of a degraded map are smoother than photos and a
+    # low-altitude city view changes fast between frames. On the dev seed 3 of survey_city_low
+    # (top-3 real candidates of a Phase-2 run, all searched) PnP failed on 2 of
+    # 10 queries with 4000 / 0.02 and on none with 8000 / 0.01; survey_highrise: 10 of 10 both ways.
+    max_keypoints: int = 8000
+    contrast_threshold: float = 0.01
     ratio: float = 0.85  # Lowe's ratio test
     mutual: bool = True  # keep only mutual nearest neighbours
     min_alpha: float = 0.5  # rendered pixels below this alpha have no reliable depth

@@ -1,0 +1,82 @@
+"""Phase-2 PnP settings compared on the candidates a run recorded.
+
+For every query of RUN_DIR (a run with Phase 2), the top-3 real retrieval candidates it recorded
+are rendered and searched with each ``--variant`` of ``searcher=pnp`` settings (all candidates,
+lowest loss wins). Prints per query the inliers and errors, then per variant how many queries got
+a pose and how many landed within (1 deg, 10 m).
+
+    python benchmarks/pnp_variants.py RUN_DIR --variant "" --variant "max_keypoints=8000,contrast_threshold=0.01"
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from lsgsfw.data import load_dataset
+from lsgsfw.geometry import center_error, rotation_error_deg
+from lsgsfw.plugin import get_plugin_system
+from lsgsfw.runtime import configure_process
+from lsgsfw.types import SearchProblem
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_phase3_from_run import parse_variant  # noqa: E402
+from survey_family import machine  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--variant", action="append", default=None, help="searcher overrides, e.g. 'ratio=0.9,mutual=false'")
+    args = parser.parse_args()
+    configure_process(1, "keep")
+    print(f"machine: {machine()}\ncommand: {' '.join(sys.argv)}")
+    cfg = OmegaConf.load(args.run_dir / "run_config.yaml")
+    dataset = load_dataset(cfg.dataset)
+    scene = dataset.load_scene()
+    registry = get_plugin_system().registry
+    renderer = registry.create("renderer", cfg.renderer)
+    schema = registry.get("searcher", "pnp").schema
+    variants = {text or "[defaults]": parse_variant(text) for text in (args.variant or [""])}
+    queries = {view.name: view for view in dataset.queries}
+    database = {view.name: view for view in dataset.database}
+    counts = {name: [0, 0] for name in variants}
+    for line in (args.run_dir / "results.jsonl").read_text().splitlines():
+        record = json.loads(line)
+        query = queries[record["name"]]
+        image = query.load_image()
+        names = [c["name"] for c in record["diagnostics"].get("candidates", []) if c["source"] == "real"][:3]
+        for label, overrides in variants.items():
+            searcher = registry.create("searcher", OmegaConf.merge(OmegaConf.structured(schema), overrides))
+            best = None
+            for name in names:
+                reference = database[name].cam_from_world.double()
+                with torch.no_grad():
+                    render = renderer.render(scene, query.camera, reference.to(scene.dtype))
+                problem = SearchProblem(image, query.camera, reference[:3, :3], torch.zeros(2), torch.zeros(3), 1.0, reference, render, query.camera)
+                try:
+                    result = searcher.search(problem, scene, renderer)
+                except ValueError:
+                    continue
+                if best is None or result.loss < best.loss:
+                    best = result
+            if best is None:
+                print(f"{record['name']} {label}: no pose")
+                continue
+            rotation = float(rotation_error_deg(best.cam_from_world, query.cam_from_world))
+            centre = float(center_error(best.cam_from_world, query.cam_from_world))
+            counts[label][0] += 1
+            counts[label][1] += rotation < 1.0 and centre < 10.0
+            print(f"{record['name']} {label}: {best.diagnostics['num_inliers']} inliers, {rotation:.3f} deg, {centre:.2f} m", flush=True)
+    for label, (posed, within) in counts.items():
+        print(f"{label}: a pose for {posed}, within (1 deg, 10 m) {within}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
