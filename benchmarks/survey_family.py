@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from lsgsfw.data.synthetic_uav.presets import DEV_SEEDS, REPORT_SEEDS, SURVEY_PRESETS
-from lsgsfw.eval.family import collect_family, family_table, stage_medians
+from lsgsfw.eval.family import collect_family, family_table, phase_table, stage_medians
 
 
 def machine() -> str:
@@ -87,6 +87,10 @@ def main() -> int:
         print(family_table(family, phase=phase))
     print("\nFinal phase, with the failure flag (precision / recall against the truth at 1°/10 m, report seeds)\n")
     print(family_table(family))
+    for split in ("dev", "report"):
+        if any(splits[split] for splits in family.values()):
+            print(f"\n{split} seeds, per phase (flag: precision / recall, flagged / failed at 1°/10 m)\n")
+            print(phase_table(family, split))
     print("\nmedian seconds per query and stage (all runs):",
           ", ".join(f"{k} {v:.2f}" for k, v in sorted(stage_medians(records).items())))
     totals = [float(r["timings"]["total"]) for r in records if "total" in (r.get("timings") or {})]

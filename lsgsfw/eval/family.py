@@ -121,6 +121,30 @@ def family_table(family: dict[str, dict[str, list[dict]]], phase: str | None = N
     return "\n".join(lines)
 
 
+def phase_table(family: dict[str, dict[str, list[dict]]], split: str = "report") -> str:
+    """Markdown, one row per preset of one split: recall at 1°/10 m after each phase, the final
+    phase at every threshold, its medians and the failure flag's precision / recall."""
+    lines = ["| preset | queries | P1 1°/10m | P2 1°/10m | P3 2°/20m | P3 1°/10m | P3 0.1°/0.2m | median ° / m | flag P / R |",
+             "|:--|--:|--:|--:|--:|--:|--:|--:|--:|"]
+    pooled: list[dict] = []
+    for preset, splits in sorted(family.items()):
+        lines.append(_phase_row(preset, splits[split]))
+        pooled += splits[split]
+    lines.append(_phase_row("**all**", pooled))
+    return "\n".join(lines)
+
+
+def _phase_row(label: str, records: list[dict]) -> str:
+    if not records:
+        return f"| {label} | 0 |" + " – |" * 7
+    rot, centre = medians(records)
+    quality = flag_quality(records)
+    cells = [f"{100 * recall(records, 1.0, 10.0, phase=p):.1f}" for p in ("1", "2")]
+    cells += [f"{100 * recall(records, *t):.1f}" for t in THRESHOLDS]
+    cells += [f"{rot:.3f} / {centre:.3f}", f"{_pct(quality['precision'])} / {_pct(quality['recall'])} ({quality['flagged']} / {quality['failed']})"]
+    return f"| {label} | {len(records)} | " + " | ".join(cells) + " |"
+
+
 def _row(label: str, splits: dict[str, list[dict]], phase: str | None) -> str:
     quality = flag_quality(splits["report"]) if splits["report"] else None
     flag = "–" if quality is None else f"{_pct(quality['precision'])} / {_pct(quality['recall'])} ({quality['flagged']} flagged, {quality['failed']} failed)"
@@ -132,4 +156,4 @@ def _pct(value: float | None) -> str:
     return "–" if value is None else f"{100 * value:.0f}%"
 
 
-__all__ = ["collect_family", "family_table", "flag_quality", "recall", "medians", "stage_medians", "FAILURE_THRESHOLD"]
+__all__ = ["collect_family", "family_table", "phase_table", "flag_quality", "recall", "medians", "stage_medians", "FAILURE_THRESHOLD"]

@@ -81,3 +81,16 @@ def test_report_command_prints_one_row_per_preset(tmp_path, capsys):
     assert (tmp_path / "family.md").is_file()
     with pytest.raises(RunFolderError, match="hills-s0: no <preset>-s<seed>"):  # a user error: the CLI prints one line
         main(["--family", str(tmp_path / "hills-s0")])
+
+
+def test_phase_table_has_one_row_per_preset_and_the_pooled_row(tmp_path):
+    from lsgsfw.eval.family import phase_table
+
+    good = _record("a", 0.05, 0.1)
+    good["phases"]["1"] = {"rotation_error_deg": 5.0, "center_error": 30.0}
+    good["phases"]["2"] = {"rotation_error_deg": 0.3, "center_error": 0.5}
+    family = {"hills": {"dev": [], "report": [good, _record("b", 0, 0, status="failed")]}}
+    table = phase_table(family, "report")
+    row = next(line for line in table.splitlines() if line.startswith("| hills"))
+    assert row.startswith("| hills | 2 | 0.0 | 50.0 | 50.0 | 50.0 | 50.0 |")
+    assert "100% / 100% (1 / 1)" in row and "| **all** | 2 |" in table
