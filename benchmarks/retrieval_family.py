@@ -7,6 +7,7 @@ the share of queries with a good hit among the top-k real hits and among all hit
 rendered), pooled over the chosen seeds.
 
     python benchmarks/retrieval_family.py --split dev --rotations 0 --rotations 0,180 --rotations 0,90,180,270
+    python benchmarks/retrieval_family.py --split dev --rotations 0 --rerank 0 --rerank 12 --no-augmentation
 """
 
 from __future__ import annotations
@@ -47,17 +48,19 @@ def main() -> int:
     parser.add_argument("--split", choices=("dev", "report"), default="dev")
     parser.add_argument("--presets", default=",".join(SURVEY_PRESETS))
     parser.add_argument("--rotations", action="append", default=None, help="comma-separated degrees; repeat for several settings")
+    parser.add_argument("--rerank", action="append", type=int, default=None, help="retriever.rerank_candidates; repeat for several")
+    parser.add_argument("--no-augmentation", action="store_true", help="real database views only")
     parser.add_argument("--radius", type=float, default=0.5, help="good-hit radius, in units of the flight altitude")
     parser.add_argument("--cache-dir", type=Path, default=None, help="default: $LSGSFW_CACHE or ~/.cache/lsgsfw")
     args = parser.parse_args()
     configure_process(1, "keep")
-    settings = args.rotations or ["0", "0,180", "0,90,180,270"]
+    settings = [f"{rotations}|{rerank}" for rotations in (args.rotations or ["0", "0,180", "0,90,180,270"]) for rerank in (args.rerank or [0])]
     seeds = DEV_SEEDS if args.split == "dev" else REPORT_SEEDS
     print(f"machine: {machine()}")
     print(f"command: {' '.join(sys.argv)}")
     registry = get_registry()
     entry = registry.get("retriever", "anyloc")
-    header = "| preset | queries | " + " | ".join(f"[{s}] real / all" for s in settings) + " |"
+    header = "| preset | queries | " + " | ".join(f"[{s.split('|')[0]}] rerank {s.split('|')[1]}: real / all" for s in settings) + " |"
     print(header)
     print("|:--|--:|" + "--:|" * len(settings))
     totals = {s: [0, 0] for s in settings}
@@ -72,8 +75,10 @@ def main() -> int:
             renderer = registry.create("renderer", OmegaConf.structured(registry.get("renderer", "torch").schema))
             altitude = SURVEY_PRESETS[preset].altitude
             for setting in settings:
-                retriever = registry.create("retriever", OmegaConf.merge(OmegaConf.structured(entry.schema),
-                                                                           {"query_rotations": [int(a) for a in setting.split(",")]}))
+                rotations, rerank = setting.split("|")
+                retriever = registry.create("retriever", OmegaConf.merge(OmegaConf.structured(entry.schema), {
+                    "query_rotations": [int(a) for a in rotations.split(",")], "rerank_candidates": int(rerank),
+                    "db_augmentation": not args.no_augmentation}))
                 retriever.build(dataset.database, scene=scene, renderer=renderer, cache_dir=Path(cfg.cache_dir).parent / "retrieval")
                 for query in dataset.queries:
                     hits = retriever.retrieve(query.load_image())
