@@ -107,7 +107,9 @@ class Localizer:
         when none of those gives a result: with the reference rotation kept at a wrong place, a
         close-up of a plain surface can reach a lower photometric loss than a correct but slightly
         misaligned view, so a fallback candidate must not outrank a trusted one (and need not be
-        rendered Ns+1 times when it cannot win).
+        rendered Ns+1 times when it cannot win). A searcher that estimates the whole pose (PnP) skips
+        RelPose; every candidate is then trusted, taken in retrieval order, and the first result whose
+        ``diagnostics["confidence"]`` reaches ``accept_search_confidence`` ends the loop.
         """
         assert self.stages.relpose is not None and self.stages.searcher is not None
         outcome.timings.setdefault("relpose", 0.0)
