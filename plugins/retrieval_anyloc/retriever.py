@@ -205,10 +205,12 @@ class AnyLocRetriever(Retriever):
             if hit.view.name not in self._rerank_features:
                 self._rerank_features[hit.view.name] = rootsift_features(_load(hit.view), self.cfg.rerank_max_keypoints)
         inliers = {hit.view.name: verified_matches(query_features, self._rerank_features[hit.view.name]) for hit in real}
-        ranked = sorted(real, key=lambda hit: (-inliers[hit.view.name], -hit.score))[: self.cfg.top_k]
+        # A re-ranked hit scores its verified matches; the global cosine similarity (in [-1, 1]) adds
+        # less than one match, so it only breaks ties, and higher still means better.
+        rescored = sorted(((inliers[hit.view.name] + 0.25 * (hit.score + 1.0), hit) for hit in real), key=lambda pair: -pair[0])
         rendered = [hit for hit in hits if hit.source != "real"][: self.cfg.top_k]
         self.stats["last_rerank_inliers"] = inliers
-        return [RetrievalHit(hit.view, hit.score, rank) for rank, hit in enumerate(ranked)] + rendered
+        return [RetrievalHit(hit.view, score, rank) for rank, (score, hit) in enumerate(rescored[: self.cfg.top_k])] + rendered
 
     def search(self, descriptor: torch.Tensor, k: int | None = None) -> list[RetrievalHit]:
         """Hits for global descriptors ``[G]`` or ``[R, G]`` (a view scores its best row): real top-k,

@@ -64,7 +64,8 @@ def test_augmentation_without_renderer_is_a_clear_error(database):
 
 def test_augmentation_brings_a_closer_view(database, renderer):
     """A query between two database views: the best rendered hit is closer than the best real one."""
-    retriever = AnyLocRetriever(make_cfg(top_k=1, db_augmentation=True))
+    # global ranking only (the paper's): geometric re-ranking would also bring the real hit closer
+    retriever = AnyLocRetriever(make_cfg(top_k=1, db_augmentation=True, rerank_candidates=0))
     retriever.build(database, scene=ground_grid_scene(size=6), renderer=renderer)
     query_pose = nadir_pose(HEIGHT, x=12.0, y=5.0)  # between img_1_0 (y=0) and img_1_1 (y=12), consecutive names
     hits = retriever.retrieve(renderer.render(None, database[0].camera, query_pose).rgb.float())
