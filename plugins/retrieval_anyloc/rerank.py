@@ -39,6 +39,7 @@ def verified_matches(query: tuple[np.ndarray, np.ndarray], reference: tuple[np.n
         return 0
     pairs = np.asarray(pairs)
     a, b = query_xy[pairs[:, 0]], ref_xy[pairs[:, 1]]
+    cv2.setRNGSeed(0)  # the same counts (and so the same order) whatever ran before in the process
     try:
         _, inliers = cv2.findFundamentalMat(a, b, cv2.USAC_MAGSAC, threshold_px, 0.999, 2000)
     except cv2.error:  # OpenCV's USAC asserts on degenerate sets (e.g. the same image: no motion); a homography holds there
