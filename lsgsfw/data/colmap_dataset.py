@@ -198,14 +198,8 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
     ``dataset.map_check`` a map that does not line up with the model is warned about
     (:mod:`lsgsfw.data.map_check`).
     """
-    from omegaconf import MissingMandatoryValue
-
-    try:
-        root = cfg.root
-    except MissingMandatoryValue as e:
-        raise ValueError("dataset=colmap needs the dataset folder: add dataset.root=DIR") from e
     dataset = load_colmap_dataset_dir(
-        root=_absolute(root),
+        root=required_root(cfg, "dataset=colmap needs the dataset folder"),
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),
         query_offset=int(cfg.query_offset),
@@ -227,6 +221,17 @@ def _map_path(map_value: str | None) -> Path | None:
         return None
     absolute = _absolute(map_value)
     return absolute if absolute.is_file() else Path(map_value)
+
+
+def required_root(cfg: Any, missing: str) -> Path:
+    """``cfg.root`` made absolute; ValueError ``"<missing>: add dataset.root=DIR"`` when it is not set."""
+    from omegaconf import MissingMandatoryValue
+
+    try:
+        root = cfg.root
+    except MissingMandatoryValue as e:
+        raise ValueError(f"{missing}: add dataset.root=DIR") from e
+    return _absolute(root)
 
 
 def _absolute(path: str) -> Path:

@@ -24,7 +24,7 @@ from ..io.errors import FormatError
 from ..io.image_loader import fit_long_side
 from ..io.transforms_json import read_transforms_json
 from ..types import View
-from .colmap_dataset import _absolute, _map_path, find_map
+from .colmap_dataset import _map_path, find_map, required_root
 from .dataset import Dataset
 from .split import split_names
 
@@ -82,14 +82,8 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
     """``dataset=transforms_json``: :func:`load_transforms_json_dataset_dir` with the fields of
     ``TransformsJsonDatasetConfig``; relative paths are taken from the directory the command was
     started in."""
-    from omegaconf import MissingMandatoryValue
-
-    try:
-        root = cfg.root
-    except MissingMandatoryValue as e:
-        raise ValueError("dataset=transforms_json needs the capture folder: add dataset.root=DIR") from e
     dataset = load_transforms_json_dataset_dir(
-        root=_absolute(root),
+        root=required_root(cfg, "dataset=transforms_json needs the capture folder"),
         transforms=str(cfg.transforms),
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),

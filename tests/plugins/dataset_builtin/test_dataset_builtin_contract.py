@@ -56,7 +56,12 @@ def write_transforms_capture(root: Path, capture: TinyCapture) -> Path:
     return root
 
 
-class TestColmapDataset(DatasetContractSuite):
+class _WrittenCaptureSuite(DatasetContractSuite):
+    """The contract on the tiny capture written in a format; subclasses name the writer and the config."""
+
+    write = staticmethod(write_colmap_capture)
+    schema = ColmapDatasetConfig
+
     @pytest.fixture(scope="class")
     @classmethod
     def capture(cls):
@@ -65,21 +70,18 @@ class TestColmapDataset(DatasetContractSuite):
     @pytest.fixture(scope="class")
     @classmethod
     def dataset(cls, capture, tmp_path_factory):
-        root = write_colmap_capture(tmp_path_factory.mktemp("colmap"), capture)
-        return build(ColmapDatasetConfig, root=str(root))
+        root = cls.write(tmp_path_factory.mktemp(cls.schema.__name__), capture)
+        return build(cls.schema, root=str(root))
 
 
-class TestTransformsJsonDataset(DatasetContractSuite):
-    @pytest.fixture(scope="class")
-    @classmethod
-    def capture(cls):
-        return tiny_capture()
+class TestColmapDataset(_WrittenCaptureSuite):
+    write = staticmethod(write_colmap_capture)
+    schema = ColmapDatasetConfig
 
-    @pytest.fixture(scope="class")
-    @classmethod
-    def dataset(cls, capture, tmp_path_factory):
-        root = write_transforms_capture(tmp_path_factory.mktemp("transforms_json"), capture)
-        return build(TransformsJsonDatasetConfig, root=str(root))
+
+class TestTransformsJsonDataset(_WrittenCaptureSuite):
+    write = staticmethod(write_transforms_capture)
+    schema = TransformsJsonDatasetConfig
 
 
 class TestSyntheticUAVDataset(DatasetContractSuite):
