@@ -131,6 +131,8 @@ def family_report(root: Path) -> str:
     from ..data.synthetic_uav.presets import DEV_SEEDS, REPORT_SEEDS
     from ..eval.family import collect_family, family_table
 
+    if not Path(root).is_dir():
+        raise RunFolderError(f"{root}: no such folder")
     family = collect_family(root, DEV_SEEDS, REPORT_SEEDS)
     if not family:
         raise RunFolderError(f"{root}: no <preset>-s<seed>/results.jsonl run folders of the dev seeds {list(DEV_SEEDS)} or report seeds {list(REPORT_SEEDS)}")

@@ -81,6 +81,8 @@ def test_report_command_prints_one_row_per_preset(tmp_path, capsys):
     assert (tmp_path / "family.md").is_file()
     with pytest.raises(RunFolderError, match="hills-s0: no <preset>-s<seed>"):  # a user error: the CLI prints one line
         main(["--family", str(tmp_path / "hills-s0")])
+    with pytest.raises(RunFolderError, match="no such folder"):
+        main(["--family", str(tmp_path / "missing")])
 
 
 def test_phase_table_has_one_row_per_preset_and_the_pooled_row(tmp_path):
