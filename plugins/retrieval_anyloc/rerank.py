@@ -13,18 +13,14 @@ import cv2
 import numpy as np
 import torch
 
+from lsgsfw.features import gray_uint8, rootsift
+
 MIN_MATCHES = 8  # a fundamental matrix needs at least 8 correspondences
 
 
 def rootsift_features(image: torch.Tensor, max_keypoints: int) -> tuple[np.ndarray, np.ndarray]:
     """Keypoints ``[N, 2]`` and RootSIFT descriptors ``[N, 128]`` of ``image`` ``[H, W, 3]`` in [0, 1]."""
-    rgb = torch.nan_to_num(image.detach().float().cpu(), nan=0.0).clamp(0, 1).numpy()
-    gray = cv2.cvtColor((rgb * 255.0 + 0.5).astype(np.uint8), cv2.COLOR_RGB2GRAY)
-    keypoints, descriptors = cv2.SIFT_create(nfeatures=max_keypoints, contrastThreshold=0.02).detectAndCompute(gray, None)
-    if not keypoints or descriptors is None:
-        return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
-    descriptors = np.sqrt(descriptors / np.maximum(descriptors.sum(1, keepdims=True), 1e-12)).astype(np.float32)
-    return np.array([kp.pt for kp in keypoints], dtype=np.float64), descriptors
+    return rootsift(gray_uint8(image), max_keypoints, contrast_threshold=0.02)
 
 
 def verified_matches(query: tuple[np.ndarray, np.ndarray], reference: tuple[np.ndarray, np.ndarray], ratio: float = 0.85,

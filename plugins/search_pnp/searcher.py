@@ -13,7 +13,9 @@ from lsgsfw.interfaces import Renderer, Searcher
 from lsgsfw.types import Camera, GaussianScene, RenderOutput, SearchProblem, SearchResult
 
 from .config import PnPSearchConfig
-from .features import gray_uint8, match, rootsift
+from lsgsfw.features import gray_uint8, rootsift
+
+from .features import match
 from .pnp import PnPSolution, lift_to_world, solve_pnp
 
 
