@@ -15,16 +15,12 @@ import json
 import sys
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
-from lsgsfw.data import load_dataset
 from lsgsfw.geometry import pose_from_qvec_tvec
-from lsgsfw.plugin import get_plugin_system
 from lsgsfw.runtime import configure_process
 from lsgsfw.verification import pose_confidence
 
 sys.path.insert(0, str(Path(__file__).parent))
-from survey_family import machine  # noqa: E402
+from phase23_cases import load_run, print_machine  # noqa: E402
 
 
 def main() -> int:
@@ -33,11 +29,8 @@ def main() -> int:
     parser.add_argument("--threshold", type=float, default=0.3)
     args = parser.parse_args()
     configure_process(1, "keep")
-    print(f"machine: {machine()}\ncommand: {' '.join(sys.argv)}")
-    cfg = OmegaConf.load(args.run_dir / "run_config.yaml")
-    dataset = load_dataset(cfg.dataset)
-    scene = dataset.load_scene()
-    renderer = get_plugin_system().registry.create("renderer", cfg.renderer)
+    print_machine()
+    cfg, dataset, scene, renderer = load_run(args.run_dir)
     queries = {view.name: view for view in dataset.queries}
     by_phase: dict[str, list[tuple[bool, bool]]] = {}
     for line in (args.run_dir / "results.jsonl").read_text().splitlines():

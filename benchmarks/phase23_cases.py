@@ -52,6 +52,20 @@ def phase2_poses(run_dir: str | os.PathLike) -> dict[str, torch.Tensor]:
             for r in load_records(Path(run_dir) / "results.jsonl") if "2" in r["phases"]}
 
 
+def load_run(run_dir: str | os.PathLike):
+    """(config, dataset, map, renderer) of a run directory, built from its ``run_config.yaml``."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from lsgsfw.data import load_dataset
+    from lsgsfw.plugin import get_plugin_system
+
+    cfg = OmegaConf.load(Path(run_dir) / "run_config.yaml")
+    dataset = load_dataset(cfg.dataset)
+    return cfg, dataset, dataset.load_scene(), get_plugin_system().registry.create("renderer", cfg.renderer)
+
+
 def print_machine() -> None:
     print(f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"torch {torch.__version__}, threads {torch.get_num_threads()}, load {os.getloadavg()[0]:.2f}")

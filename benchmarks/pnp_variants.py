@@ -18,7 +18,6 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from lsgsfw.data import load_dataset
 from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.plugin import get_plugin_system
 from lsgsfw.runtime import configure_process
@@ -26,7 +25,7 @@ from lsgsfw.types import SearchProblem
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_phase3_from_run import parse_variant  # noqa: E402
-from survey_family import machine  # noqa: E402
+from phase23_cases import load_run, print_machine  # noqa: E402
 
 
 def main() -> int:
@@ -35,12 +34,9 @@ def main() -> int:
     parser.add_argument("--variant", action="append", default=None, help="searcher overrides, e.g. 'ratio=0.9,mutual=false'")
     args = parser.parse_args()
     configure_process(1, "keep")
-    print(f"machine: {machine()}\ncommand: {' '.join(sys.argv)}")
-    cfg = OmegaConf.load(args.run_dir / "run_config.yaml")
-    dataset = load_dataset(cfg.dataset)
-    scene = dataset.load_scene()
+    print_machine()
+    cfg, dataset, scene, renderer = load_run(args.run_dir)
     registry = get_plugin_system().registry
-    renderer = registry.create("renderer", cfg.renderer)
     schema = registry.get("searcher", "pnp").schema
     variants = {text or "[defaults]": parse_variant(text) for text in (args.variant or [""])}
     queries = {view.name: view for view in dataset.queries}

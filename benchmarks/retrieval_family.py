@@ -30,7 +30,7 @@ from lsgsfw.plugin import get_registry
 from lsgsfw.runtime import configure_process
 
 sys.path.insert(0, str(Path(__file__).parent))
-from survey_family import machine  # noqa: E402
+from phase23_cases import print_machine  # noqa: E402
 
 
 def viewing_direction(cam_from_world: torch.Tensor) -> torch.Tensor:
@@ -56,8 +56,7 @@ def main() -> int:
     configure_process(1, "keep")
     settings = [f"{rotations}|{rerank}" for rotations in (args.rotations or ["0", "0,180", "0,90,180,270"]) for rerank in (args.rerank or [0])]
     seeds = DEV_SEEDS if args.split == "dev" else REPORT_SEEDS
-    print(f"machine: {machine()}")
-    print(f"command: {' '.join(sys.argv)}")
+    print_machine()
     registry = get_registry()
     entry = registry.get("retriever", "anyloc")
     header = "| preset | queries | " + " | ".join(f"[{s.split('|')[0]}] rerank {s.split('|')[1]}: real / all" for s in settings) + " |"

@@ -11,8 +11,6 @@ seconds per stage. Choose settings on ``--split dev`` only; ``--split report`` i
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -23,19 +21,8 @@ from pathlib import Path
 from lsgsfw.data.synthetic_uav.presets import DEV_SEEDS, REPORT_SEEDS, SURVEY_PRESETS
 from lsgsfw.eval.family import collect_family, family_table, phase_table, stage_medians
 
-
-def machine() -> str:
-    import torch
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, torch {torch.__version__}"
+sys.path.insert(0, str(Path(__file__).parent))
+from phase23_cases import print_machine  # noqa: E402
 
 
 def run_one(out: Path, preset: str, seed: int, shards: int, overrides: list[str]) -> tuple[str, float, int]:
@@ -68,8 +55,7 @@ def main() -> int:
     seeds = {"dev": DEV_SEEDS, "report": REPORT_SEEDS, "both": DEV_SEEDS + REPORT_SEEDS}[args.split]
     jobs = [(preset, seed) for seed in seeds for preset in presets]
 
-    print(f"machine: {machine()}")
-    print(f"command: {' '.join(sys.argv)}")
+    print_machine()
     if not args.no_run:
         with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             for name, seconds, code in pool.map(lambda job: run_one(args.out, *job, args.query_shards, args.overrides), jobs):
