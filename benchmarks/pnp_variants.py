@@ -3,7 +3,7 @@
 For every query of RUN_DIR (a run with Phase 2), the top-3 real retrieval candidates it recorded
 are rendered and searched with each ``--variant`` of ``searcher=pnp`` settings (all candidates,
 lowest loss wins). Prints per query the inliers and errors, then per variant how many queries got
-a pose and how many landed within (1 deg, 10 m).
+a pose, how many landed within (1 deg, 10 m) and (0.1 deg, 0.2 m), and the median errors of the posed.
 
     python benchmarks/pnp_variants.py RUN_DIR --variant "" --variant "max_keypoints=8000,contrast_threshold=0.01"
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -41,7 +42,7 @@ def main() -> int:
     variants = {text or "[defaults]": parse_variant(text) for text in (args.variant or [""])}
     queries = {view.name: view for view in dataset.queries}
     database = {view.name: view for view in dataset.database}
-    counts = {name: [0, 0] for name in variants}
+    errors: dict[str, list[tuple[float, float]]] = {name: [] for name in variants}
     for line in (args.run_dir / "results.jsonl").read_text().splitlines():
         record = json.loads(line)
         query = queries[record["name"]]
@@ -66,11 +67,14 @@ def main() -> int:
                 continue
             rotation = float(rotation_error_deg(best.cam_from_world, query.cam_from_world))
             centre = float(center_error(best.cam_from_world, query.cam_from_world))
-            counts[label][0] += 1
-            counts[label][1] += rotation < 1.0 and centre < 10.0
+            errors[label].append((rotation, centre))
             print(f"{record['name']} {label}: {best.diagnostics['num_inliers']} inliers, {rotation:.3f} deg, {centre:.2f} m", flush=True)
-    for label, (posed, within) in counts.items():
-        print(f"{label}: a pose for {posed}, within (1 deg, 10 m) {within}")
+    for label, found in errors.items():
+        coarse = sum(r < 1.0 and c < 10.0 for r, c in found)
+        fine = sum(r < 0.1 and c < 0.2 for r, c in found)
+        medians = (f", median {statistics.median(r for r, _ in found):.3f} deg / {statistics.median(c for _, c in found):.3f} m"
+                   if found else "")
+        print(f"{label}: a pose for {len(found)}, within (1 deg, 10 m) {coarse}, within (0.1 deg, 0.2 m) {fine}{medians}")
     return 0
 
 

@@ -24,6 +24,9 @@ class PnPSearchConfig:
     ratio: float = 0.85  # Lowe's ratio test
     mutual: bool = True  # keep only mutual nearest neighbours
     min_alpha: float = 0.5  # rendered pixels below this alpha have no reliable depth
+    # a keypoint whose 3x3 depth neighbourhood spans more than this fraction of its depth sits on an
+    # occluding edge, where the expected depth blends two surfaces; inf = keep all
+    max_depth_step: float = float("inf")
     ransac_threshold_px: float = 3.0  # at 320 px width; scaled with the image width
     ransac_iterations: int = 2000
     ransac_confidence: float = 0.9999

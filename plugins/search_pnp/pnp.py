@@ -11,16 +11,31 @@ import torch
 from lsgsfw.types import Camera
 
 
+def depth_step(depth: np.ndarray) -> np.ndarray:
+    """``[H, W]``: (max - min) / min of the depth over each pixel's 3x3 neighbourhood (inf where a
+    neighbour has no depth): large at occluding edges, where the expected depth blends two surfaces."""
+    padded = np.pad(np.where(np.isfinite(depth) & (depth > 0), depth, np.nan), 1, mode="edge")
+    height, width = depth.shape
+    shifted = np.stack([padded[r:r + height, c:c + width] for r in range(3) for c in range(3)])  # [9, H, W]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        step = (shifted.max(0) - shifted.min(0)) / shifted.min(0)
+    return np.where(np.isnan(step), np.inf, step)
+
+
 def lift_to_world(pixels: np.ndarray, depth: torch.Tensor, alpha: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor,
-                  min_alpha: float) -> tuple[np.ndarray, np.ndarray]:
+                  min_alpha: float, max_depth_step: float = float("inf")) -> tuple[np.ndarray, np.ndarray]:
     """World points ``[M, 3]`` of ``pixels`` ``[N, 2]`` (centres at +0.5) seen with expected ``depth``
-    ``[H, W]``, and the boolean ``[N]`` of the pixels that had a reliable depth (alpha >= min_alpha)."""
+    ``[H, W]``, and the boolean ``[N]`` of the pixels that had a reliable depth: alpha >= min_alpha and,
+    when ``max_depth_step`` is finite, no occluding edge in the 3x3 neighbourhood (:func:`depth_step`)."""
     height, width = depth.shape
     cols = np.clip(np.floor(pixels[:, 0]).astype(np.int64), 0, width - 1)
     rows = np.clip(np.floor(pixels[:, 1]).astype(np.int64), 0, height - 1)
-    d = depth.detach().double().cpu().numpy()[rows, cols]
+    depth_np = depth.detach().double().cpu().numpy()
+    d = depth_np[rows, cols]
     a = alpha.detach().double().cpu().numpy()[rows, cols]
     valid = (a >= min_alpha) & np.isfinite(d) & (d > 0)
+    if np.isfinite(max_depth_step):
+        valid &= depth_step(depth_np)[rows, cols] <= max_depth_step
     K = camera.K.double().numpy()
     rays = np.stack([(pixels[valid, 0] - K[0, 2]) / K[0, 0], (pixels[valid, 1] - K[1, 2]) / K[1, 1], np.ones(int(valid.sum()))], 1)
     points_cam = rays * d[valid, None]  # [M, 3]

@@ -62,7 +62,8 @@ class PnPSearcher(Searcher):
         info: dict[str, Any] = {"num_matches": int(len(pairs))}
         if len(pairs) < cfg.min_inliers:
             return None, info
-        points_world, valid = lift_to_world(ref_xy[pairs[:, 1]], render.depth, render.alpha, render_camera, render_cam_from_world, cfg.min_alpha)
+        points_world, valid = lift_to_world(ref_xy[pairs[:, 1]], render.depth, render.alpha, render_camera, render_cam_from_world, cfg.min_alpha,
+                                             cfg.max_depth_step)
         info["num_lifted"] = int(valid.sum())
         threshold = cfg.ransac_threshold_px * camera.width / 320.0
         solution = solve_pnp(points_world, query_xy[pairs[valid, 0]], camera, threshold, cfg.ransac_iterations, cfg.ransac_confidence, cfg.seed)

@@ -12,7 +12,7 @@ from lsgsfw.testing.mock_renderer import MockRenderer
 from lsgsfw.testing.scenes import ground_grid_scene, tiny_camera
 from lsgsfw_plugins.search_pnp.config import PnPSearchConfig
 from lsgsfw_plugins.search_pnp.features import match
-from lsgsfw_plugins.search_pnp.pnp import lift_to_world, solve_pnp
+from lsgsfw_plugins.search_pnp.pnp import depth_step, lift_to_world, solve_pnp
 from lsgsfw_plugins.search_pnp.searcher import PnPSearcher, standardized_l1
 
 
@@ -43,6 +43,22 @@ def test_lift_to_world_inverts_the_projection(renderer, camera):
     in_cam = points @ pose[:3, :3].numpy().T + pose[:3, 3].numpy()
     reprojected = in_cam[:, :2] / in_cam[:, 2:] * np.diag(K)[:2] + K[:2, 2]
     assert np.abs(reprojected - pixels).max() < 0.75
+
+
+def test_lift_to_world_drops_keypoints_on_an_occluding_edge(camera):
+    """A depth map with a step (a roof edge at 60 m in front of ground at 90 m): keypoints within one
+    pixel of the step are dropped when max_depth_step is set, and kept (as blends) when it is inf."""
+    depth = torch.full((camera.height, camera.width), 90.0, dtype=torch.float64)
+    depth[:, :100] = 60.0
+    alpha = torch.ones_like(depth)
+    pixels = np.array([[50.5, 100.5], [99.5, 100.5], [100.5, 100.5], [200.5, 100.5]])
+    step = depth_step(depth.numpy())
+    assert step[100, 98] == 0.0 and step[100, 99] == pytest.approx(0.5) and step[100, 100] == pytest.approx(0.5)
+    pose = torch.eye(4, dtype=torch.float64)
+    _, valid_all = lift_to_world(pixels, depth, alpha, camera, pose, min_alpha=0.5)
+    _, valid = lift_to_world(pixels, depth, alpha, camera, pose, min_alpha=0.5, max_depth_step=0.05)
+    assert valid_all.tolist() == [True, True, True, True]
+    assert valid.tolist() == [True, False, False, True]
 
 
 def test_solve_pnp_recovers_a_known_pose(camera):
