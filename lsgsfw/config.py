@@ -80,6 +80,8 @@ class DatasetConfig:
     # length unit of the poses, for reports and plots; null: what the dataset says (synthetic_uav:
     # m), else m. A COLMAP model has the scale of its reconstruction: set it when that is not metres
     unit: Optional[str] = None
+    # false: a dataset without a map loads all the same (lsgsfw fit sets it: it makes the map)
+    map_required: bool = True
 
 
 @dataclass

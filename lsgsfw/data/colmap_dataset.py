@@ -27,22 +27,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..io.colmap import ColmapCamera, detect_model_format, find_model_dir, pinhole_camera, read_model
+from ..io.colmap import ColmapCamera, detect_model_format, find_model_dir, pinhole_camera, read_model, read_points3D_binary, read_points3D_text
 from ..io.errors import FormatError
 from ..io.image_loader import ImageLoader, fit_long_side
 from ..io.images import image_size
 from ..io.query_list import read_query_list
 from ..io.undistort import Undistorter, scale_colmap_camera
 from ..types import Camera, View
-from .dataset import Dataset, require_files
+from .dataset import Dataset, PointCloud, missing_map_message, require_files
 from .split import split_names
 
 _ITERATION = re.compile(r"^iteration_(\d+)$")
 
 
-def find_map(root: str | Path, map_path: str | Path | None = None) -> Path:
+def find_map(root: str | Path, map_path: str | Path | None = None, required: bool = True) -> Path | None:
     """The map PLY: ``map_path`` if given (relative: to the cwd, else to ``root``), else
-    ``root/map.ply``, else ``root/point_cloud/iteration_<N>/point_cloud.ply`` with the largest N."""
+    ``root/map.ply``, else ``root/point_cloud/iteration_<N>/point_cloud.ply`` with the largest N.
+    Without any of them: FileNotFoundError, or None when not ``required`` (a given ``map_path``
+    must exist either way)."""
     root = Path(root)
     if map_path is not None:
         candidates = [Path(map_path)] if Path(map_path).is_absolute() else [Path(map_path), root / map_path]
@@ -59,10 +61,9 @@ def find_map(root: str | Path, map_path: str | Path | None = None) -> Path:
             iterations.append((int(match.group(1)), folder / "point_cloud.ply"))
     if iterations:
         return max(iterations)[1]  # highest iteration number, not the lexicographically last
-    raise FileNotFoundError(
-        f"{root}: no map found; looked for {root / 'map.ply'} and {root / 'point_cloud' / 'iteration_*' / 'point_cloud.ply'}"
-        " (give one with dataset.map=PATH)"
-    )
+    if not required:
+        return None
+    raise FileNotFoundError(missing_map_message(root))
 
 
 @dataclass
@@ -117,11 +118,14 @@ def load_colmap_dataset_dir(
     query_list: str | Path | None = None,
     name: str = "colmap",
     images: str = "images",
+    map_required: bool = True,
 ) -> Dataset:
     """The :class:`Dataset` of a folder in the colmap layout (see the module docstring).
 
     Raises FileNotFoundError (missing folder, model, map, or image files — all of them listed at
-    once) and FormatError (malformed model, query list or map location).
+    once) and FormatError (malformed model, query list or map location). Without ``map_required``
+    a folder without a map loads with ``map_path`` None. The model's ``points3D`` are read on
+    :meth:`Dataset.load_points`.
     """
     root = Path(root)
     if not root.is_dir():
@@ -177,7 +181,8 @@ def load_colmap_dataset_dir(
         root=root,
         database=database,
         queries=queries,
-        map_path=find_map(root, map_path),
+        map_path=find_map(root, map_path, required=map_required),
+        points_loader=ModelPoints(model_dir),
         metadata={
             "model_dir": str(model_dir),
             "model_format": detect_model_format(model_dir),
@@ -207,12 +212,35 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
         query_list=_absolute(cfg.query_list) if cfg.query_list else None,
         name=str(cfg.name),
         images=str(cfg.images),
+        map_required=bool(getattr(cfg, "map_required", True)),
     )
-    if getattr(cfg, "map_check", True):
+    if getattr(cfg, "map_check", True) and dataset.map_path is not None:
         from .map_check import check_map_alignment
 
         check_map_alignment(dataset, f"the COLMAP model {dataset.metadata['model_dir']}")
     return dataset
+
+
+@dataclass(frozen=True)
+class ModelPoints:
+    """Reads the ``points3D`` of a COLMAP model folder (``.bin`` or ``.txt``); None when it has none."""
+
+    model_dir: Path
+
+    def __call__(self) -> PointCloud | None:
+        ext = detect_model_format(self.model_dir)
+        path = self.model_dir / f"points3D{ext}"
+        if not path.is_file():
+            return None
+        points = (read_points3D_binary if ext == ".bin" else read_points3D_text)(path)
+        if not points:
+            return None
+        import numpy as np
+        import torch
+
+        xyz = np.stack([p.xyz for p in points.values()]).astype(np.float32)  # [P, 3]
+        rgb = np.stack([p.rgb for p in points.values()]).astype(np.float32) / 255.0  # [P, 3]
+        return PointCloud(torch.from_numpy(xyz), torch.from_numpy(rgb))
 
 
 def _map_path(map_value: str | None) -> Path | None:

@@ -4,10 +4,28 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
+
+import torch
 
 from ..io.ply import read_ply
 from ..types import GaussianScene, View
+
+
+@dataclass
+class PointCloud:
+    """A sparse point cloud of the scene (e.g. COLMAP ``points3D``), in the frame of the poses.
+
+    Attributes:
+        xyz: ``[P, 3]`` float32 world positions.
+        rgb: ``[P, 3]`` float32 colours in [0, 1].
+    """
+
+    xyz: torch.Tensor
+    rgb: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
 
 
 @dataclass
@@ -19,8 +37,10 @@ class Dataset:
         root: the dataset folder.
         database: reference views, each with ``cam_from_world``.
         queries: query views; ``cam_from_world`` is the ground truth (for evaluation only) or None.
-        map_path: the 3DGS PLY, read by :meth:`load_scene`.
+        map_path: the 3DGS PLY, read by :meth:`load_scene`; None when the dataset was loaded
+            with ``map_required=False`` and has no map yet (``lsgsfw fit`` makes one).
         metadata: free-form, JSON-serialisable facts about the dataset (model folder, split, ...).
+        points_loader: reads the scene's sparse points (:meth:`load_points`); None: the dataset has none.
 
     On construction every view whose loader reads a file (``loader.path``) is checked: all missing
     image files are reported at once.
@@ -30,20 +50,28 @@ class Dataset:
     root: Path
     database: list[View]
     queries: list[View]
-    map_path: Path
+    map_path: Path | None
     metadata: dict[str, Any] = field(default_factory=dict)
+    points_loader: Callable[[], PointCloud | None] | None = field(default=None, repr=False, compare=False)
     _scene: GaussianScene | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.root = Path(self.root)
-        self.map_path = Path(self.map_path)
+        self.map_path = Path(self.map_path) if self.map_path is not None else None
         check_image_files(self.database + self.queries, self.root)
 
     def load_scene(self) -> GaussianScene:
         """The map (activated float32 Gaussians), read on first call and cached."""
         if self._scene is None:
+            if self.map_path is None:
+                raise FileNotFoundError(missing_map_message(self.root))
             self._scene = read_ply(self.map_path)
         return self._scene
+
+    def load_points(self) -> PointCloud | None:
+        """The scene's sparse points (e.g. COLMAP ``points3D``), or None when it has none."""
+        points = self.points_loader() if self.points_loader is not None else None
+        return points if points is not None and len(points) > 0 else None
 
     def view(self, name: str) -> View:
         """The database or query view called ``name``."""
@@ -51,6 +79,14 @@ class Dataset:
             if view.name == name:
                 return view
         raise KeyError(f"dataset {self.name!r} has no view named {name!r}")
+
+
+def missing_map_message(root: Path) -> str:
+    """The line that says where a dataset's map was looked for."""
+    return (
+        f"{root}: no map found; looked for {root / 'map.ply'} and {root / 'point_cloud' / 'iteration_*' / 'point_cloud.ply'}"
+        " (give one with dataset.map=PATH, or make one with lsgsfw fit)"
+    )
 
 
 def check_image_files(views: list[View], root: Path | None = None) -> None:
@@ -68,4 +104,4 @@ def require_files(paths: list[Path], root: Path | None = None) -> None:
         raise FileNotFoundError(f"{len(missing)} image file(s) missing{where}:\n  {listing}")
 
 
-__all__ = ["Dataset", "check_image_files", "require_files"]
+__all__ = ["Dataset", "PointCloud", "check_image_files", "missing_map_message", "require_files"]

@@ -37,11 +37,13 @@ def load_transforms_json_dataset_dir(
     query_offset: int = 0,
     max_image_size: int = 0,
     name: str = "transforms_json",
+    map_required: bool = True,
 ) -> Dataset:
     """The :class:`Dataset` of a capture folder (see the module docstring).
 
     Raises FileNotFoundError (folder, json, map or image files missing) and FormatError (malformed
-    json, unsupported camera model).
+    json, unsupported camera model). Without ``map_required`` a capture without a map loads with
+    ``map_path`` None. A capture has no sparse points.
     """
     root = Path(root)
     if not root.is_dir():
@@ -58,7 +60,7 @@ def load_transforms_json_dataset_dir(
         root=root,
         database=[views[n] for n in database_names],
         queries=[views[n] for n in query_names],
-        map_path=find_map(root, map_path),
+        map_path=find_map(root, map_path, required=map_required),
         metadata={
             "transforms": str(json_path),
             "num_frames": len(views),
@@ -90,8 +92,9 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
         query_offset=int(cfg.query_offset),
         max_image_size=int(cfg.max_image_size),
         name=str(cfg.name),
+        map_required=bool(getattr(cfg, "map_required", True)),
     )
-    if getattr(cfg, "map_check", True):
+    if getattr(cfg, "map_check", True) and dataset.map_path is not None:
         from .map_check import check_map_alignment
 
         check_map_alignment(dataset, f"the poses of {dataset.metadata['transforms']}")
