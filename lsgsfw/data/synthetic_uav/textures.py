@@ -195,6 +195,40 @@ FACADE_PUNCHED, FACADE_CURTAIN, FACADE_BRICK = 0, 1, 2
 ROOF_GRAVEL, ROOF_MEMBRANE, ROOF_GREEN = 0, 1, 2
 
 
+def _window_mask(u: np.ndarray, in_floor: np.ndarray, upper: np.ndarray, building: "Building") -> np.ndarray:
+    """Boolean ``[n]``: punched windows of the floors above the ground floor."""
+    window = upper & (in_floor > 0.9) & (in_floor < 0.9 + building.window_height)
+    return window & (np.mod(u, building.window_pitch) > 0.5 * (building.window_pitch - building.window_width)) & (
+        np.mod(u, building.window_pitch) < 0.5 * (building.window_pitch + building.window_width)
+    )
+
+
+def _curtain_mullion(u: np.ndarray, v: np.ndarray, building: "Building") -> np.ndarray:
+    """Boolean ``[n]``: the frame between the glass panels of a curtain wall."""
+    return stripe(u, building.window_pitch / 2, 0.14) | stripe(v, building.floor_height, 0.25)
+
+
+def _shop_front(u: np.ndarray, v: np.ndarray, building: "Building") -> np.ndarray:
+    """Boolean ``[n]``: the ground floor's dark shop windows between pillars."""
+    return (v > 0.3) & (v < building.floor_height - 0.6) & ~stripe(u, 4.0, 0.6)
+
+
+def _facade_trim(v: np.ndarray, building: "Building") -> np.ndarray:
+    """Boolean ``[n]``: the canopy band above the shops and the parapet (never glass)."""
+    floor_h = building.floor_height
+    return ((v >= floor_h - 0.6) & (v < floor_h - 0.2)) | (v > building.height - 0.7)
+
+
+def facade_glass_mask(u: np.ndarray, v: np.ndarray, building: "Building") -> np.ndarray:
+    """Boolean ``[n]``: the wall at (``u``, ``v``) is glass (windows, curtain panels, shop fronts),
+    the pixels :func:`facade_albedo` colours as glass; a renderer can make them reflective."""
+    if building.facade == FACADE_CURTAIN:
+        glass = ~_curtain_mullion(u, v, building)
+    else:
+        glass = _window_mask(u, np.mod(v, building.floor_height), v >= building.floor_height, building)
+    return (glass | _shop_front(u, v, building)) & ~_facade_trim(v, building)
+
+
 def facade_albedo(u: np.ndarray, v: np.ndarray, building: "Building", wall: int) -> np.ndarray:
     """Albedo ``[n, 3]`` of a wall at (``u`` along the wall, ``v`` height above ground), metres."""
     seed = building.seed * 7 + wall
@@ -213,20 +247,16 @@ def facade_albedo(u: np.ndarray, v: np.ndarray, building: "Building", wall: int)
         glass_tone = 0.7 + 0.6 * cell_random(u, v, panel_w, floor_h, seed + 2)
         sky = 0.12 * fbm(u, v, 0.05, 2, seed + 3)
         glass = building.glass_colour[None, :] * glass_tone[:, None] + sky[:, None]
-        mullion = stripe(u, panel_w, 0.14) | stripe(v, floor_h, 0.25)
-        colour = np.where(mullion[:, None], base * 0.9, glass)
+        colour = np.where(_curtain_mullion(u, v, building)[:, None], base * 0.9, glass)
     else:
-        window = upper & (in_floor > 0.9) & (in_floor < 0.9 + building.window_height)
-        window &= (np.mod(u, building.window_pitch) > 0.5 * (building.window_pitch - building.window_width)) & (
-            np.mod(u, building.window_pitch) < 0.5 * (building.window_pitch + building.window_width)
-        )
+        window = _window_mask(u, in_floor, upper, building)
         pane = cell_random(u, floor_index, building.window_pitch, 1.0, seed + 4)  # blinds / lights / reflections
         glass = building.glass_colour[None, :] * (0.6 + 0.9 * pane)[:, None]
         colour = np.where(window[:, None], glass, base)
         sill = upper & (np.abs(in_floor - 0.82) < 0.1)
         colour[sill] *= 1.15
     # Ground floor: shop fronts (dark glass between pillars) and a canopy band.
-    shop = (v > 0.3) & (v < floor_h - 0.6) & ~stripe(u, 4.0, 0.6)
+    shop = _shop_front(u, v, building)
     colour[shop] = np.array([0.12, 0.14, 0.16]) + 0.1 * cell_random(u[shop], v[shop], 4.0, 10.0, seed + 5)[:, None]
     band = (v >= floor_h - 0.6) & (v < floor_h - 0.2)
     colour[band] = building.accent_colour
