@@ -3,6 +3,7 @@
 Subcommands:
 
 * ``lsgsfw localize [OVERRIDES...]`` -- the Hydra app (``--cfg job``, ``-m`` multirun, overrides).
+* ``lsgsfw fit [OVERRIDES...]`` -- fit a 3DGS map to a dataset's database views (Hydra app).
 * ``lsgsfw plugins`` -- the registered components: kind, name, distribution, version.
 * ``lsgsfw render MAP.ply ...`` -- render a map at a pose (see ``lsgsfw render --help``).
 * ``lsgsfw report RUN_DIR...`` -- summary tables of one or several runs.
@@ -21,9 +22,10 @@ import sys
 
 from .errors import OneLineArgumentParser, UserAbort, debug_enabled, run_command, user_error_line
 
-USAGE = """usage: lsgsfw [--version] {localize,plugins,render,report} ...
+USAGE = """usage: lsgsfw [--version] {localize,fit,plugins,render,report} ...
 
   localize [OVERRIDES]   localize queries (Hydra app; try `lsgsfw localize --help`)
+  fit [OVERRIDES]        fit a 3DGS map to a dataset's database images (Hydra app; writes OUT/map.ply)
   plugins                list registered components and plugins that failed to load
   render MAP.ply ...     render a map at a pose to PNG + depth/alpha .npy
   report RUN_DIR ...     write/print the report of runs or a sweep folder
@@ -36,9 +38,11 @@ LSGSFW_DEBUG=1 shows the full traceback.
 def prepare_hydra() -> None:
     """Load plugins (which store their schemas) and the framework's schemas in the ConfigStore."""
     from .config import store_framework_configs
+    from .fit.config import store_fit_configs
     from .plugin import get_plugin_system
 
     store_framework_configs()
+    store_fit_configs()
     get_plugin_system()
 
 
@@ -58,19 +62,39 @@ def installed_version() -> str:
 
 
 def localize_main(argv: list[str]) -> int:
+    def localize(cfg) -> float | None:
+        from .pipeline import run_localization
+
+        _check_hydra_choices()
+        summary = run_localization(cfg)
+        return summary.get("objective") if isinstance(summary, dict) else None
+
+    return _run_hydra_app("localize", "config", localize, argv)
+
+
+def fit_main(argv: list[str]) -> int:
+    def fit(cfg) -> float | None:
+        from .fit.run import run_fit
+
+        summary = run_fit(cfg)
+        print(summary["map"])  # the one line a script reads
+        return summary["queries"]["psnr"]
+
+    return _run_hydra_app("fit", "fit", fit, argv)
+
+
+def _run_hydra_app(command: str, config_name: str, task, argv: list[str]) -> int:
+    """Run ``task(cfg)`` as the Hydra app of ``conf/<config_name>.yaml``; a user error is one line."""
     import hydra
     from omegaconf import DictConfig
 
     prepare_hydra()
     debug = debug_enabled()  # before HYDRA_FULL_ERROR is set for the call below
 
-    @hydra.main(config_path="pkg://lsgsfw_conf", config_name="config", version_base="1.3")
+    @hydra.main(config_path="pkg://lsgsfw_conf", config_name=config_name, version_base="1.3")
     def _app(cfg: DictConfig) -> float | None:
-        from .pipeline import run_localization
-
         try:
-            _check_hydra_choices()
-            summary = run_localization(cfg)
+            return task(cfg)
         except Exception as error:
             line = user_error_line(error)
             if line is not None and _in_multirun():  # the launcher records the job's failure; its log says why
@@ -78,9 +102,8 @@ def localize_main(argv: list[str]) -> int:
             if line is None or debug or _in_multirun():  # a bug, debugging, or a sweep job
                 raise
             raise UserAbort(line) from error
-        return summary.get("objective") if isinstance(summary, dict) else None
 
-    sys.argv = ["lsgsfw localize", *argv]
+    sys.argv = [f"lsgsfw {command}", *argv]
     with _hydra_raises_errors():
         _app()
     return 0
@@ -149,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lsgsfw {installed_version()}")
         return 0
     command, rest = argv[0], argv[1:]
-    commands = {"localize": localize_main, "plugins": plugins_main, "render": _render_main, "report": _report_main}
+    commands = {"localize": localize_main, "fit": fit_main, "plugins": plugins_main, "render": _render_main, "report": _report_main}
     if command not in commands:
         print(f"lsgsfw: unknown command {command!r} (commands: {', '.join(commands)}; see lsgsfw --help)", file=sys.stderr)
         return 2
