@@ -1,0 +1,81 @@
+"""CompiledRenderer: the numba implementation of the Renderer interface."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import torch
+
+from lsgsfw.interfaces import Renderer
+from lsgsfw.plugin.schema import to_schema
+from lsgsfw.types import Camera, GaussianScene, RenderOutput
+
+from .config import CompiledRendererConfig
+from .functions import CompositeTiles, ProjectPairs, View
+
+
+class CompiledRenderer(Renderer):
+    """Tile-based differentiable 3DGS rasterizer in numba kernels with a hand-written backward.
+
+    The same semantics as ``renderer=torch`` (0.99 alpha clamp, 1/255 cut-off, early stop at
+    transmittance 1e-4, near/far culling, eps2d low-pass, antialiased option, SH 0-3). CPU only;
+    renders in the scene's dtype; gradients flow to ``cam_from_world``, the Gaussian parameters
+    and ``background``. See :class:`CompiledRendererConfig` for the options.
+    """
+
+    def __init__(self, cfg: Any = None) -> None:
+        self.cfg = to_schema(CompiledRendererConfig, cfg)
+        if self.cfg.tile_size <= 0 or self.cfg.num_threads < 0:
+            raise ValueError(
+                f"CompiledRendererConfig: tile_size must be positive and num_threads >= 0 (0 = torch's), got {self.cfg}"
+            )
+        if self.cfg.near <= 0 or self.cfg.far <= self.cfg.near:
+            raise ValueError(f"CompiledRendererConfig: need 0 < near < far, got near={self.cfg.near} far={self.cfg.far}")
+
+    def view(self, camera: Camera) -> View:
+        cfg = self.cfg
+        return View(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height,
+                    cfg.near, cfg.far, cfg.eps2d, cfg.antialiased, cfg.tile_size)
+
+    def set_threads(self) -> None:
+        """Kernel threads: the configured number, else torch's, at most what numba started with."""
+        wanted = self.cfg.num_threads or torch.get_num_threads()
+        numba.set_num_threads(max(1, min(wanted, numba.config.NUMBA_NUM_THREADS)))
+
+    def render(
+        self,
+        scene: GaussianScene,
+        camera: Camera,
+        cam_from_world: torch.Tensor,
+        background: torch.Tensor | None = None,
+    ) -> RenderOutput:
+        if cam_from_world.shape[-2:] != (4, 4):
+            raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
+        if scene.device.type != "cpu":
+            raise ValueError(f"renderer=compiled runs on the CPU only, got a scene on {scene.device} (use renderer=torch)")
+        if self.cfg.sh_degree >= 0:
+            scene = scene.with_sh_degree(self.cfg.sh_degree)
+        self.set_threads()
+        batch_shape = cam_from_world.shape[:-2]
+        poses = cam_from_world.reshape(-1, 4, 4).to(dtype=scene.dtype)
+        if background is None:
+            background = torch.zeros(3, dtype=scene.dtype)
+        background = torch.as_tensor(background).to(dtype=scene.dtype).reshape(3)
+        view = self.view(camera)
+        means2d, conics, opacities, colors, depths, extents, pose_index, _ = ProjectPairs.apply(
+            scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), poses, view
+        )
+        acc = CompositeTiles.apply(means2d, conics, opacities, colors, depths, extents, pose_index, poses.shape[0], view)
+        alpha = acc[..., 4]
+        rgb = acc[..., :3] + (1.0 - alpha)[..., None] * background
+        has = alpha > 1e-6
+        depth = torch.where(has, acc[..., 3] / torch.where(has, alpha, torch.ones_like(alpha)), torch.zeros_like(alpha))
+        H, W = camera.height, camera.width
+        return RenderOutput(
+            rgb=rgb.reshape(*batch_shape, H, W, 3),
+            depth=depth.reshape(*batch_shape, H, W),
+            alpha=alpha.reshape(*batch_shape, H, W),
+            num_visible=int(means2d.shape[0]),
+        )
+
