@@ -13,7 +13,7 @@ import os
 import shutil
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from ..colmap_dataset import load_colmap_dataset_dir
 from ..dataset import Dataset
@@ -91,27 +91,37 @@ def _remove_stale_temporaries(target: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def ensure_generated(cache_dir: str | Path, preset: str, params: SyntheticUAVParams, renderer: Any = None) -> Path:
-    """The cached dataset folder of ``params``, generated (atomically) if it is not there yet."""
-    target = dataset_dir(Path(cache_dir), preset, params)
-    if is_complete(target, params):
+def generate_atomically(target: Path, complete: Callable[[Path], bool], generate: Callable[[Path], Any]) -> Path:
+    """``target`` once ``complete(target)``: else ``generate(tmp)`` into a temporary sibling folder
+    that is renamed into place when done (a killed generation leaves no half-written dataset, and
+    of two concurrent generations the first rename wins)."""
+    if complete(target):
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(target)
     tmp = target.parent / f".tmp-{target.name}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     try:
-        generate_synthetic_uav(params, tmp, renderer=renderer, preset=preset)
-        if target.exists() and not is_complete(target, params):
+        generate(tmp)
+        if target.exists() and not complete(target):
             shutil.rmtree(target)  # an incompatible leftover (e.g. written by hand): replace it
         try:
             os.rename(tmp, target)
         except OSError:
-            if not is_complete(target, params):  # not a concurrent generation that finished first
+            if not complete(target):  # not a concurrent generation that finished first
                 raise
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return target
+
+
+def ensure_generated(cache_dir: str | Path, preset: str, params: SyntheticUAVParams, renderer: Any = None) -> Path:
+    """The cached dataset folder of ``params``, generated (atomically) if it is not there yet."""
+    return generate_atomically(
+        dataset_dir(Path(cache_dir), preset, params),
+        lambda folder: is_complete(folder, params),
+        lambda tmp: generate_synthetic_uav(params, tmp, renderer=renderer, preset=preset),
+    )
 
 
 def load_synthetic_uav(cfg: Any, renderer: Any = None) -> Dataset:
@@ -121,6 +131,10 @@ def load_synthetic_uav(cfg: Any, renderer: Any = None) -> Dataset:
     image showing badly reconstructed regions); ``dataset.metadata["synthetic_uav"]`` names the
     preset, parameter hash, generator version and the ground-truth map ``gt_map_path``.
     """
+    if str(_get(cfg, "world", "gaussian")) == "photo":
+        from ..photo_world import load_photo_world  # the ray-cast world: its own generator and cache
+
+        return load_photo_world(cfg)
     preset, params = params_from_config(cfg)
     root = ensure_generated(resolve_cache_dir(cfg), preset, params, renderer=renderer)
     dataset = load_colmap_dataset_dir(root, map_path=root / "map.ply", query_every=params.query_every, query_offset=params.query_offset, name="synthetic_uav")

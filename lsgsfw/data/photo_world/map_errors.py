@@ -1,0 +1,146 @@
+"""Where the fitted map fails, measured: the map rendered at each query's true pose against its photo.
+
+Per query: the render is colour-matched to the photo (per-channel least-squares gain and offset,
+so the other day's exposure and white balance are not counted as map error), the per-pixel error
+is the mean absolute difference over the channels, and the image is cut into a grid of regions,
+each scored by its mean error over the pixels the map covers (alpha > 0.5). A region is *bad*
+when its error exceeds ``relative_threshold`` times the median region error of all queries; a
+query's score is its share of bad regions, and the ``challenging_fraction`` of queries with the
+highest scores (at least 5 % bad) are flagged ``challenging`` (the paper's subset for the mask
+ablation), as the Gaussian world flags those that see most of its degraded regions.
+The per-class errors use the photo world's semantic images (glass, water, trees, wires, ...).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..synthetic_uav.degrade import flag_challenging
+from .materials import SEMANTIC_NAMES
+
+MIN_ALPHA = 0.5  # pixels the map covers less than this are not scored
+REGION_GRID = (6, 8)  # rows x columns of regions
+
+
+@dataclass
+class QueryMapError:
+    """``error [H, W]`` per-pixel error (nan: map does not cover it), ``regions [R, C]`` mean error
+    per region (nan: no covered pixel), ``mean`` over covered pixels, ``class_errors`` by semantic class."""
+
+    error: np.ndarray
+    regions: np.ndarray
+    mean: float
+    class_errors: dict[str, float]
+
+
+def colour_match(render: np.ndarray, photo: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``[H, W, 3]`` render with per-channel gain and offset fitted (least squares) to ``photo`` on ``valid [H, W]``."""
+    out = render.copy()
+    if valid.sum() < 10:
+        return out
+    for c in range(3):
+        x, y = render[..., c][valid], photo[..., c][valid]
+        A = np.column_stack([x, np.ones_like(x)])
+        (gain, offset), *_ = np.linalg.lstsq(A, y, rcond=None)
+        out[..., c] = gain * render[..., c] + offset
+    return out
+
+
+def region_means(error: np.ndarray, grid: tuple[int, int]) -> np.ndarray:
+    """``[R, C]`` nan-mean of ``error [H, W]`` over a grid of near-equal regions."""
+    h, w = error.shape
+    rows = np.linspace(0, h, grid[0] + 1).round().astype(int)
+    cols = np.linspace(0, w, grid[1] + 1).round().astype(int)
+    out = np.full(grid, np.nan)
+    for i in range(grid[0]):
+        for j in range(grid[1]):
+            block = error[rows[i] : rows[i + 1], cols[j] : cols[j + 1]]
+            if np.isfinite(block).any():
+                out[i, j] = float(np.nanmean(block))
+    return out
+
+
+def query_map_error(photo: np.ndarray, render: np.ndarray, alpha: np.ndarray, semantic: np.ndarray | None, grid: tuple[int, int] = REGION_GRID) -> QueryMapError:
+    """The map's error on one query: ``photo, render [H, W, 3]``, ``alpha [H, W]``, ``semantic [H, W]`` or None."""
+    valid = alpha > MIN_ALPHA
+    matched = colour_match(render, photo, valid)
+    error = np.where(valid, np.abs(matched - photo).mean(-1), np.nan)
+    classes = {}
+    if semantic is not None:
+        for k, name in enumerate(SEMANTIC_NAMES):
+            sel = (semantic == k) & valid
+            if sel.any():
+                classes[name] = round(float(error[sel].mean()), 5)
+    mean = float(np.nanmean(error)) if valid.any() else float("nan")
+    return QueryMapError(error, region_means(error, grid), mean, classes)
+
+
+def challenging_flags(regions: list[np.ndarray], fraction: float, relative_threshold: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(flags ``[Q]``, bad-region share ``[Q]``, threshold) from the queries' region errors."""
+    finite = np.concatenate([r[np.isfinite(r)] for r in regions]) if regions else np.zeros(0)
+    threshold = relative_threshold * float(np.median(finite)) if len(finite) else float("inf")
+    shares = np.array([float(np.mean(np.where(np.isfinite(r), r, np.inf) > threshold)) for r in regions])
+    return flag_challenging(shares, fraction), shares, threshold
+
+
+def map_key(map_path: Path) -> str:
+    """12 hex digits naming a map file's current contents (path, size, modification time)."""
+    stat = Path(map_path).stat()
+    return hashlib.sha256(f"{Path(map_path).resolve()}|{stat.st_size}|{stat.st_mtime_ns}".encode()).hexdigest()[:12]
+
+
+def _default_renderer():
+    from ...plugin import get_registry
+
+    registry = get_registry()
+    return registry.create("renderer", registry.default_config("renderer", "torch"))
+
+
+@torch.no_grad()
+def measure_map_errors(dataset, fraction: float, relative_threshold: float = 1.5, renderer=None, out_dir: Path | None = None) -> dict[str, Any]:
+    """Per-query map errors of a loaded photo-world ``dataset`` (its map and queries with poses).
+
+    Returns ``{"threshold", "grid", "queries": {name: {...}}}``; with ``out_dir`` the per-pixel
+    error images are written there as PNG (error x 4, clipped), one per query.
+    """
+    from ...io.images import read_image, write_image
+
+    renderer = renderer or _default_renderer()
+    scene = dataset.load_scene()
+    results, regions = {}, []
+    for view in dataset.queries:
+        out = renderer.render(scene, view.camera, view.cam_from_world.to(scene.dtype))
+        photo = view.load_image().numpy().astype(np.float64)
+        semantic_path = dataset.root / "semantic" / Path(view.name).with_suffix(".png").name
+        semantic = np.round(read_image(semantic_path).numpy()[..., 0] * 255).astype(np.uint8) if semantic_path.is_file() else None
+        err = query_map_error(photo, out.rgb.clamp(0, 1).numpy().astype(np.float64), out.alpha.numpy(), semantic)
+        regions.append(err.regions)
+        results[view.name] = {"mean_error": round(err.mean, 5), "regions": np.round(err.regions, 5).tolist(), "class_errors": err.class_errors}
+        if out_dir is not None:
+            write_image(Path(out_dir) / Path(view.name).with_suffix(".png").name, np.nan_to_num(err.error * 4.0, nan=1.0).astype(np.float32))
+    flags, shares, threshold = challenging_flags(regions, fraction, relative_threshold)
+    for (name, row), flag, share in zip(results.items(), flags, shares):
+        row.update({"challenging": bool(flag), "bad_region_fraction": round(float(share), 5)})
+    return {"threshold": threshold, "relative_threshold": relative_threshold, "grid": list(REGION_GRID), "min_alpha": MIN_ALPHA, "queries": results}
+
+
+def ensure_map_errors(dataset, fraction: float) -> dict[str, Any]:
+    """:func:`measure_map_errors` of ``dataset``'s map, cached in ``ROOT/map_errors/<map key>.json``."""
+    folder = dataset.root / "map_errors"
+    key = map_key(dataset.map_path)
+    path = folder / f"{key}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    errors = measure_map_errors(dataset, fraction, out_dir=folder / key)
+    errors["map"] = str(dataset.map_path)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(errors, indent=1))
+    tmp.replace(path)
+    return errors
