@@ -105,6 +105,11 @@ class SyntheticUAVConfig(DatasetConfig):
 
     name: str = "synthetic_uav"
     preset: str = choice("small", _synthetic_presets)  # tiny | small | large | ...
+    # gaussian: photos and map drawn by the Gaussian renderer; photo: ray-cast photos of the same
+    # layout and flight, the map fitted to them with lsgsfw fit (lsgsfw/data/photo_world/)
+    world: str = choice("gaussian", ("gaussian", "photo"))
+    map: Optional[str] = None  # world=photo: use this map instead of fitting one
+    fit_iterations: Optional[int] = None  # world=photo: iterations of the fit (null: lsgsfw fit's default)
     seed: int = 0
     cache_dir: str = "${cache_dir}/synthetic_uav"
     # Optional overrides of preset parameters (null keeps the preset's value).
