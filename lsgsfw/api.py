@@ -104,13 +104,14 @@ class Localizer:
         and the file readers, with the messages the command line prints.
         """
         from .data.database_check import readable_database
+        from .devices import pipeline_device
         from .pipeline import build_stages, open_dataset, start_process
 
         cfg = compose_config(overrides)
         start_process(cfg)  # threads, allocator, seed: as `lsgsfw localize`, in the same order
         stages = build_stages(cfg)
         dataset = open_dataset(cfg)
-        scene = dataset.load_scene()
+        scene = dataset.load_scene().to(pipeline_device(cfg.pipeline.device))
         dataset.database = readable_database(dataset.database)
         stages.retriever.build(dataset.database, scene=scene, renderer=stages.renderer, cache_dir=Path(cfg.cache_dir) / "retrieval")
         return cls(cfg, dataset, scene, stages)
@@ -139,7 +140,7 @@ class Localizer:
         if tuple(pixels.shape[:2]) != (camera.height, camera.width):
             raise ValueError(f"{_describe(image)} is {pixels.shape[1]}x{pixels.shape[0]} but its camera is {camera.width}x{camera.height}")
         outcome = QueryOutcome()
-        self._engine.localize(pixels, camera, outcome)
+        self._engine.localize(pixels.to(self.scene.device), camera, outcome)  # on pipeline.device, as the map
         return _result(outcome, None if view is None else view.name)
 
     def dataset_view(self, image: str | Path) -> View | None:

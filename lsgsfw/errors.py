@@ -31,7 +31,7 @@ EXTRAS = {
     "joblib": "pip install 'lsgsfw[sweep]'",
     "submitit": "pip install 'lsgsfw[sweep]'",
     "faiss": "pip install faiss-cpu",
-    "gsplat": "pip install gsplat",
+    "gsplat": "pip install 'lsgsfw[gsplat]'",
     "pycolmap": "pip install pycolmap",
 }
 #: Hydra launcher options that come from an optional package
@@ -170,9 +170,13 @@ def _omegaconf_line(error: BaseException, context: str = "") -> str | None:
     key = getattr(error, "full_key", None)
     text = f"{key}: {first}" if key and key not in context + first else first
     if isinstance(error, (ConfigAttributeError, ConfigKeyError)) and error.key is not None:
-        known = _field_names(getattr(error, "object_type", None))
+        object_type = getattr(error, "object_type", None)
+        moved = getattr(object_type, "moved_keys", {})  # a schema's ClassVar: old key -> where it went
+        known = _field_names(object_type)
         close = difflib.get_close_matches(str(error.key), known, n=3)
-        if close:
+        if str(error.key) in moved:
+            text += f" ({error.key} moved: use {moved[str(error.key)]})"
+        elif close:
             text += f" (did you mean {', '.join(close)}?)"
     return text
 

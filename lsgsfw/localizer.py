@@ -88,7 +88,9 @@ class Localizer:
     # Phase 1 -------------------------------------------------------------------------------
     def _retrieve(self, query: torch.Tensor, outcome: QueryOutcome) -> list[RetrievalHit]:
         t0 = time.perf_counter()
-        hits = self.stages.retriever.retrieve(query)
+        # the retriever describes the query where it described the database images (the CPU side;
+        # its networks have their own device option); a no-op copy when the pipeline runs on the CPU
+        hits = self.stages.retriever.retrieve(query.cpu())
         outcome.timings["retrieval"] = time.perf_counter() - t0
         if not hits:
             raise StageError("retrieval", "the retriever returned no candidates")

@@ -22,6 +22,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from .config_checks import check_choices, framework_schemas
+from .devices import check_renderer_device, pipeline_device
 from .errors import ConfigError, UserError
 from .geometry import camera_center, center_error, rotation_error_deg
 from .io.atomic import write_json_atomic, write_text_atomic
@@ -100,6 +101,7 @@ def check_config(cfg: DictConfig) -> None:
         if cfg[kind].get("name") in registry.names(kind):
             schemas[kind] = registry.get(kind, cfg[kind].name).schema
     check_choices(cfg, schemas)
+    pipeline_device(cfg.pipeline.device)  # pipeline.device=cuda without CUDA: refused now, in one line
     if not 0 <= cfg.query.shard < cfg.query.num_shards:  # also checked by select_queries; here before the dataset loads
         raise ConfigError(f"query.shard={cfg.query.shard} must be in [0, query.num_shards={cfg.query.num_shards})")
 
@@ -107,11 +109,14 @@ def check_config(cfg: DictConfig) -> None:
 def build_stages(cfg: DictConfig) -> Stages:
     """Components for the phases that run (``pipeline.phases``), built through the registry.
 
-    A factory that refuses a setting (ValueError) gives a ConfigError naming the component.
+    A factory that refuses a setting (ValueError) gives a ConfigError naming the component, and
+    so does a renderer that does not run on ``pipeline.device``.
     """
     phases = cfg.pipeline.phases
+    renderer = _create("renderer", cfg.renderer)
+    check_renderer_device(renderer, cfg.renderer.name, pipeline_device(cfg.pipeline.device))
     return Stages(
-        renderer=_create("renderer", cfg.renderer),
+        renderer=renderer,
         retriever=_create("retriever", cfg.retriever),
         relpose=_create("relpose", cfg.relpose) if phases >= 2 else None,
         searcher=_create("searcher", cfg.searcher) if phases >= 2 else None,
@@ -221,7 +226,8 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     t0 = time.perf_counter()
     dataset = open_dataset(cfg)
     queries = select_queries(dataset.queries, cfg.query.shard, cfg.query.num_shards, list(cfg.query.names), cfg.query.limit)
-    scene = dataset.load_scene()
+    device = pipeline_device(cfg.pipeline.device)
+    scene = dataset.load_scene().to(device)  # the renderer renders on the map's device
     run_dir = Path(cfg.output_dir)
     results_path = run_dir / "results.jsonl"
     done = done_queries(load_records(results_path), retry_failed=cfg.query.retry_failed)
@@ -244,7 +250,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
         outcome = QueryOutcome()
         error: Exception | None = None
         try:
-            image = view.load_image()
+            image = view.load_image().to(device)
             localizer.localize(image, view.camera, outcome)
         except StageError as stage_error:
             error = stage_error
@@ -324,5 +330,5 @@ def _split_images(records, queries, scene, stages: Stages, count: int):
         pose = pose_from_qvec_tvec(final["qvec"], final["tvec"]).to(scene.dtype)
         with torch.no_grad():
             render = stages.renderer.render(scene, view.camera, pose).rgb.clamp(0, 1)
-        out.append((view.name, view.load_image().numpy(), render.float().numpy()))
+        out.append((view.name, view.load_image().numpy(), render.float().cpu().numpy()))
     return out

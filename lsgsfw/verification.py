@@ -20,7 +20,7 @@ LUMA = (0.299, 0.587, 0.114)
 
 def _structure(image: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     """``[h, w]`` gradient magnitude of the grey, area-downscaled ``image`` ``[H, W, 3]``."""
-    grey = (image.float() * torch.tensor(LUMA)).sum(-1)[None, None]  # [1, 1, H, W]
+    grey = (image.float() * torch.tensor(LUMA, device=image.device)).sum(-1)[None, None]  # [1, 1, H, W]
     small = F.interpolate(grey, size=size, mode="area")
     dx = small[..., :, 1:] - small[..., :, :-1]
     dy = small[..., 1:, :] - small[..., :-1, :]

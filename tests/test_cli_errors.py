@@ -144,6 +144,7 @@ class TestSettings:
             ("refiner.mask=lapalcian", ["refiner.mask", "laplacian, none, authors_variance"]),
             ("pipeline.allocator=fast", ["pipeline.allocator=fast", "valid: keep, default"]),
             ("pipeline.phases=4", ["pipeline.phases=4", "valid: 1, 2, 3"]),
+            ("pipeline.device=tpu", ["pipeline.device=tpu", "valid: cpu, cuda"]),
             ("experiment=papper", ["experiment=papper", "paper", "no_mask"]),
             ("refiner=nope", ["refiner=nope", "available: laplacian"]),
             ("refiner.iters=3", ["refiner.iters", "did you mean iterations?"]),
@@ -229,13 +230,21 @@ def test_the_command_line_exits_with_2_and_one_line(tmp_path):
     assert done.stderr.strip() == f"lsgsfw localize: {missing}: dataset folder not found (dataset.root)"
 
 
-def test_a_device_other_than_the_cpu_is_refused_with_the_valid_values(tmp_path):
-    from lsgsfw.config_checks import check_choices
+def test_the_pipeline_config_has_no_dead_image_size():
     from lsgsfw.config import PipelineConfig
-    from lsgsfw.errors import ConfigError
-    from omegaconf import OmegaConf
 
-    cfg = OmegaConf.create({"pipeline": OmegaConf.structured(PipelineConfig(device="cuda"))})
-    with pytest.raises(ConfigError, match=r"pipeline.device=cuda.*cpu"):
-        check_choices(cfg, {"pipeline": PipelineConfig})
     assert not hasattr(PipelineConfig(), "max_image_size")  # dead: dataset.max_image_size does it
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="checks the refusal on a machine without CUDA")
+def test_cuda_on_a_machine_without_cuda_is_refused_at_start(tmp_path, capsys):
+    code = localize(tmp_path / "run", "dataset=colmap", f"dataset.root={tmp_path / 'nowhere'}", "pipeline.device=cuda", "renderer=gsplat")
+    assert_refused(tmp_path / "run", code, capsys, "pipeline.device=cuda: CUDA is not available on this machine", "pipeline.device=cpu")
+
+
+def test_a_cpu_only_renderer_is_refused_on_cuda(tmp_path, capsys, monkeypatch):
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)  # as on a GPU machine: the renderer is what is refused
+    code = localize(tmp_path / "run", "dataset=colmap", f"dataset.root={tmp_path / 'nowhere'}", "pipeline.device=cuda")
+    assert_refused(tmp_path / "run", code, capsys, "pipeline.device=cuda: renderer=torch runs on cpu only", "renderer=gsplat")

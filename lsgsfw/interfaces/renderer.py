@@ -15,7 +15,12 @@ class Renderer(ABC):
     Implementations must be differentiable with respect to ``cam_from_world`` (the refiner
     back-propagates through a se(3) increment left-multiplied on it) and should be with respect
     to the Gaussian parameters.
+
+    ``supported_devices`` names the device types (``torch.device.type``) it renders on; the
+    pipeline refuses ``pipeline.device`` values outside them at start (:mod:`lsgsfw.devices`).
     """
+
+    supported_devices: tuple[str, ...] = ("cpu",)
 
     @abstractmethod
     def render(

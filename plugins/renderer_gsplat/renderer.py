@@ -7,6 +7,7 @@ from typing import Any, Callable
 
 import torch
 
+from lsgsfw.errors import MissingExtraError
 from lsgsfw.interfaces import Renderer
 from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
@@ -20,11 +21,11 @@ INSTALL_HINT = "pip install -e '.[gsplat]' (or pip install 'gsplat>=1.4')"
 
 
 def import_gsplat():
-    """The gsplat module, or a one-line ImportError that says how to install it."""
+    """The gsplat module, or a one-line MissingExtraError (an ImportError) that says how to install it."""
     try:
         import gsplat
     except ImportError as error:
-        raise ImportError(f"renderer=gsplat needs the gsplat package, which is not installed: {INSTALL_HINT}") from error
+        raise MissingExtraError(f"renderer=gsplat needs the gsplat package, which is not installed: {INSTALL_HINT}") from error
     return gsplat
 
 
