@@ -39,9 +39,9 @@ class PipelineConfig:
     """Settings of the three-phase pipeline that are not owned by one stage."""
 
     phases: int = choice(3, (1, 2, 3))  # 1: retrieval only, 2: + relpose and search, 3: + refinement
-    # Only the CPU for now: renderer=torch sorts and bins on the host. Any other value is refused at
-    # composition with the valid ones (a CUDA path comes with the gsplat renderer, issue 15).
-    device: str = choice("cpu", ("cpu",))
+    # where the map, the query images, the renderer and the refiner run (lsgsfw/devices.py): cuda
+    # needs CUDA here and a renderer that runs on it (renderer=gsplat; renderer=torch is CPU only)
+    device: str = choice("cpu", ("cpu", "cuda"))
     # torch intra-op threads per process. 1 by default: the hot path is many small ops, where
     # extra threads cost more than they give, and an oversubscribed machine makes spinning threads
     # 10-50x slower. Parallelise over queries/jobs instead (joblib launcher, sharding). 0: torch default.
