@@ -12,7 +12,7 @@ difference of every compared quantity, exits 1 if one exceeds 1e-4, and with
 
     git --git-dir=$(fetch github:ffrivera0/reloc3r) archive HEAD | tar x -C /tmp/ref_reloc3r
     git --git-dir=$(fetch github:naver/croco) archive HEAD models utils | tar x -C /tmp/ref_reloc3r/croco
-    python benchmarks/port_check/reloc3r_port.py --reference /tmp/ref_reloc3r [--write-fixture]
+    python benchmarks/port_check/reloc3r_port.py --reference /tmp/ref_reloc3r [--write-fixture | --full-size]
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import reloc3r_reference_case as case  # noqa: E402
 
 from lsgsfw.testing.seeded_weights import seeded_state_dict, state_dict_fingerprint  # noqa: E402
 from lsgsfw_plugins.relpose_reloc3r.checkpoint import load_network  # noqa: E402
-from lsgsfw_plugins.relpose_reloc3r.network import expected_state_dict_shapes  # noqa: E402
+from lsgsfw_plugins.relpose_reloc3r.network import Reloc3rArchitecture, expected_state_dict_shapes  # noqa: E402
 
 
 def import_official(root: Path):
@@ -77,14 +77,18 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--reference", type=Path, required=True, help="root of the extracted official Reloc3r repository")
     parser.add_argument("--write-fixture", action="store_true", help=f"write {case.FIXTURE.relative_to(ROOT)}.{{json,npz}}")
+    parser.add_argument("--full-size", action="store_true", help="the released architecture (ViT-L encoder, ViT-B decoder; ~7 GB, no fixture)")
     args = parser.parse_args()
+    if args.full_size and args.write_fixture:
+        raise SystemExit("--full-size checks the released architecture only; the fixture is the small case")
     torch.manual_seed(0)
     official_class = import_official(args.reference.resolve())
 
-    config = case.official_config()
+    arch = Reloc3rArchitecture() if args.full_size else case.ARCH
+    config = case.official_config(arch)
     official = official_class(**config).eval()
     shapes = {name: tuple(t.shape) for name, t in official.state_dict().items()}
-    ours_expected = expected_state_dict_shapes(case.ARCH)
+    ours_expected = expected_state_dict_shapes(arch)
     if shapes != ours_expected:
         only_official = sorted(set(shapes) - set(ours_expected))[:5]
         only_ours = sorted(set(ours_expected) - set(shapes))[:5]
