@@ -136,3 +136,12 @@ class TestChallenging:
         regions = [np.full((2, 2), 0.05), np.array([[0.05, np.nan], [0.05, 0.05]])]
         flags, shares, _ = map_errors.challenging_flags(regions, 0.5, 1.5)
         assert shares.tolist() == [0.0, 0.25] and flags.tolist() == [False, True]
+
+
+@pytest.mark.slow
+def test_the_real_fit_makes_the_map(tmp_path):
+    """lsgsfw.fit itself (a few iterations): the photo world loads with a fitted map and measured flags."""
+    dataset = load_dataset(photo_cfg(tmp_path, "dataset.fit_iterations=5"))
+    assert dataset.map_path.name == "map.ply" and (dataset.map_path.parent / "fit_summary.json").is_file()
+    assert len(dataset.load_scene()) > 100
+    assert any(v.metadata["challenging"] for v in dataset.queries)
