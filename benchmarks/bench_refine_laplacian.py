@@ -30,7 +30,8 @@ from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner  # noqa: E4
 
 CONFIGS = {
     "laplacian": {},
-    "none": {"mask": "none"},
+    "none": {"mask": "none"},  # the paper's full image, as rendered
+    "alpha_valid": {"mask": "alpha_valid"},
     "authors_variance": {"mask": "authors_variance"},
     "laplacian_pyramid2": {"pyramid_levels": 2},
 }

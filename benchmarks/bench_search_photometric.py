@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from phase23_cases import exact_search_problem, make_world, print_machine, summary  # noqa: E402
 
 from lsgsfw.geometry import camera_center, so3_exp  # noqa: E402
-from lsgsfw_plugins.search_photometric.config import PhotometricSearchConfig  # noqa: E402
-from lsgsfw_plugins.search_photometric.searcher import PhotometricSearcher  # noqa: E402
+from lsgsfw_plugins.search_photometric.config import AuthorsReprojectionSearchConfig, PhotometricSearchConfig  # noqa: E402
+from lsgsfw_plugins.search_photometric.searcher import AuthorsReprojectionSearcher, PhotometricSearcher  # noqa: E402
 from lsgsfw_plugins.search_photometric.selection import paper_scores  # noqa: E402
 
 
@@ -49,7 +49,7 @@ def main() -> None:
     base = PhotometricSearchConfig(search_scale=args.search_scale)
     searchers = {
         "paper_normalized": PhotometricSearcher(base),
-        "authors": PhotometricSearcher(PhotometricSearchConfig(variant="authors", search_scale=args.search_scale)),
+        "authors": AuthorsReprojectionSearcher(AuthorsReprojectionSearchConfig(search_scale=args.search_scale)),
     }
     if args.min_alpha > 0:
         searchers["paper_normalized_min_alpha"] = PhotometricSearcher(PhotometricSearchConfig(search_scale=args.search_scale, min_alpha=args.min_alpha))

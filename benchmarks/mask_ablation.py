@@ -1,7 +1,7 @@
 """Diagnostics of the Phase-3 reliability mask on the synthetic benchmark (issue 7, "mask ablation").
 
     # which pixels the mask keeps, per kind of map degradation (Phase-2 poses of a run, or the GT)
-    python benchmarks/mask_ablation.py overlap --run RUN_DIR [--set tau=0.3] [--dump DIR]
+    python benchmarks/mask_ablation.py overlap --run RUN_DIR [--set mask.tau=0.3] [--dump DIR]
     # Phase 3 only, from the Phase-2 poses of RUN_DIR (the run's results.jsonl)
     python benchmarks/mask_ablation.py refine --run RUN_DIR --set mask=none
     python benchmarks/mask_ablation.py refine --run RUN_DIR --set mask=none --map gt        # perfect map
@@ -37,6 +37,7 @@ from lsgsfw.geometry import center_error, rotation_error_deg  # noqa: E402
 from lsgsfw.imaging import scale_image_and_camera  # noqa: E402
 from lsgsfw.io.ply import read_ply  # noqa: E402
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig  # noqa: E402
+from lsgsfw_plugins.refine_laplacian.masks import PixelWeights  # noqa: E402
 from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner, standardize  # noqa: E402
 from lsgsfw_plugins.renderer_torch import TorchRenderer  # noqa: E402
 
@@ -79,10 +80,10 @@ def overlap(args, dataset, degraded, renderer, queries, starts) -> None:
             with torch.no_grad():
                 start = renderer.render(scene, camera, starts[query.name].float())
                 at_gt = renderer.render(scene, camera, query.cam_from_world.float())
-            weights, _ = refiner._pixel_weights(start.rgb, start.alpha)
+            weights = refiner.mask.select(start.rgb, start.alpha)[0].weights
             kept = weights > 0
             maps = render_degradation(degraded, renderer, camera, starts[query.name])
-            valid = start.alpha >= refiner.cfg.min_alpha
+            valid = start.alpha >= getattr(refiner.mask.cfg, "min_alpha", 0.0)
             floater = (maps["floater"] > FLOATER_SHARE) & valid
             blurred = ~floater & (maps["badness"] > BLURRED_BADNESS) & valid
             kinds = {"floater": floater, "blurred": blurred, "good": valid & ~floater & ~blurred}
@@ -108,15 +109,15 @@ def refine(args, dataset, degraded, renderer, queries, starts) -> None:
     scene = read_ply(dataset.metadata["synthetic_uav"]["gt_map_path"]) if args.map == "gt" else map_scene
     oracle: dict[tuple[int, int], torch.Tensor] = {}
     if args.oracle is not None:
-        base = refiner._pixel_weights
+        base = refiner.mask.select
 
-        def with_oracle(rgb, alpha):  # the refiner's weights, less the pixels the generator knows are degraded
-            weights, info = base(rgb, alpha)
-            weights = weights * oracle[tuple(rgb.shape[:2])]
+        def with_oracle(rgb, alpha):  # the mask's weights, less the pixels the generator knows are degraded
+            selected, info = base(rgb, alpha)
+            weights = selected.weights * oracle[tuple(rgb.shape[:2])]
             info["oracle_fraction"] = float((weights > 0).float().mean())
-            return weights / weights.sum().clamp_min(1e-12), info
+            return PixelWeights(weights / weights.sum().clamp_min(1e-12)), info
 
-        refiner._pixel_weights = with_oracle
+        refiner.mask.select = with_oracle
     rotations, centres, pixels = [], [], []
     for query in queries:
         start = starts[query.name]

@@ -28,17 +28,14 @@ from lsgsfw.types import Camera, GaussianScene, SearchProblem
 
 
 def refiner_overrides(items: list[str]) -> dict[str, Any]:
-    """``key=value`` refiner settings, values read as YAML like Hydra's command line (3, 0.5, true, [3,4])."""
-    import yaml
+    """``key=value`` refiner settings as a nested dict, values read as YAML like Hydra's command line
+    (3, 0.5, true, [3,4]); dotted keys reach the mask's node (``mask.tau=0.5``)."""
+    from omegaconf import OmegaConf
 
-    overrides = {}
     for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
+        if "=" not in item:
             raise SystemExit(f"refiner settings are key=value, got {item!r}")
-        parsed = yaml.safe_load(value.strip())
-        overrides[key.strip()] = value.strip() if parsed is None else parsed
-    return overrides
+    return OmegaConf.to_container(OmegaConf.from_dotlist([item.strip() for item in items]))
 
 
 def phase2_poses(run_dir: str | os.PathLike) -> dict[str, torch.Tensor]:

@@ -1,22 +1,31 @@
 # @package _global_
-# The authors' released code (see DESIGN.md, "Where the authors' released code differs"):
-# top-1 retrieval without rendered database views, point-cloud reprojection search with the
-# sliding-window vote, Adam lr 1.8e-3 with patience 50, the 10x10 variance mask with the 50 % rule.
+# The authors' released code (github.com/xzhang-z/LSGS-Loc; docs/design.md, "The authors' released code
+# reads some steps differently"); the file each setting comes from is named beside it. Networks are
+# the weight-free stand-ins of the defaults (the released code: Reloc3r-224, DINOv2 ViT-G/14 VLAD).
 defaults:
-  - override /searcher: photometric  # the paper's Phase 2 (the default is searcher=pnp)
+  - override /searcher: authors_reprojection  # src/models/pose_distance_search.py
+  - override /refiner/mask: authors_variance  # src/utils/loss.py: 10x10 blocks, re-selected every step until dropped
 
 experiment_name: authors_code
-retriever:
+retriever:  # scripts/run_workflow.py: keep_top1_only, no rendered database views
   top_k: 1
   rerank_candidates: 0
   db_augmentation: false
+renderer:
+  antialiased: true  # scripts/run_workflow.py: gsplat rasterize_mode="antialiased"
 searcher:
-  variant: authors
-refiner:
+  search_long_side: 1600  # scripts/run_workflow.py: the search runs at a long side of 1600 px
+pipeline:
+  phases: 3
+refiner:  # src/models/pose_render_optimizer.py, scripts/run_workflow.py defaults
   iterations: 200
-  level_split: []  # split evenly over the pyramid levels
-  rotation_pivot: camera
-  lr: 0.0018
-  mask: authors_variance
-  early_stopping: true
+  lr: 0.0018  # learning_rate 1e-3 x 1.8 for both parameter groups
+  cosine_annealing: true
+  scheduler_t_max: 300  # whatever the iteration count
+  early_stopping: true  # patience 50 on the best loss
   patience: 50
+  min_delta: 0.0
+  pyramid_levels: 1  # render_opt_image_size "original": one level at the query's resolution
+  level_split: []
+  refine_scale: 1.0
+  pose_parameters: absolute  # so(3) log of the world-from-camera rotation and the camera centre, scene units

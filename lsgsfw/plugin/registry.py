@@ -91,13 +91,39 @@ class Registry:
         return self.get(kind, name).schema()
 
     def create(self, kind: str, cfg: Any) -> Any:
-        """Build the component selected by ``cfg.name`` and check it implements its interface."""
-        entry = self.get(kind, cfg.name)
-        component = entry.factory(cfg)
+        """Build a component and check it implements its interface: the one way to build one.
+
+        ``cfg`` is a component name (its schema's defaults), a schema instance, or a mapping /
+        DictConfig with a ``name``. The factory gets it merged onto the entry's schema (a typed
+        DictConfig), so an unknown key or a wrong type raises here, with the key, whoever builds
+        the component (pipeline, API, ``lsgsfw render``, tests); a mandatory value left unset
+        (``???``) raises only when the component reads it.
+        """
+        from omegaconf import OmegaConf
+
+        name = cfg if isinstance(cfg, str) else (cfg.get("name") if hasattr(cfg, "get") else getattr(cfg, "name", None))
+        if name is None:
+            raise UnknownComponentError(f"a {kind} config needs a name; available {kind}s: {', '.join(self.names(kind)) or '(none)'}")
+        entry = self.get(kind, str(name))
+        node = OmegaConf.structured(entry.schema)
+        if not isinstance(cfg, str):
+            node = OmegaConf.merge(node, cfg if OmegaConf.is_config(cfg) or hasattr(cfg, "get") else OmegaConf.structured(cfg))
+        component = entry.factory(node)
         interface = INTERFACES[kind]
         if not isinstance(component, interface):
-            raise TypeError(f"factory of {kind}/{cfg.name} returned {type(component).__name__}, not a {interface.__name__}")
+            raise TypeError(f"factory of {kind}/{name} returned {type(component).__name__}, not a {interface.__name__}")
         return component
+
+    def add_config_option(self, group: str, name: str, schema: type) -> None:
+        """Store ``schema`` as option ``name`` of a nested config group of a component
+        (``"refiner/mask"``: the refiner's masks, see :class:`lsgsfw.plugin.variants.Variants`)."""
+        kind = group.split("/", 1)[0]
+        if kind not in self._entries or "/" not in group:
+            raise ValueError(f"nested config group {group!r} must be <kind>/<key> with a kind of {', '.join(KINDS)}")
+        if self._store_in_hydra:
+            from hydra.core.config_store import ConfigStore
+
+            ConfigStore.instance().store(group=group, name=name, node=schema)
 
     def store_missing_yaml_options(self) -> None:
         """Let YAML options of unavailable plugins compose, so that choosing one fails at build time

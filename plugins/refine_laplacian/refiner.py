@@ -1,33 +1,37 @@
-"""LaplacianRefiner: Phase-3 photometric 6-DoF refinement (paper Sec. III-D).
+"""LaplacianRefiner: Phase-3 photometric 6-DoF refinement (paper Sec. III-D), as the paper's steps.
 
-Parametrisation (a choice, documented here): one *cumulative* increment
-``xi = [rho, phi]`` (``[6]``) is optimised, and the pose is ``se3_exp([s rho, phi]) @ T0`` with
-``T0`` the initial pose and ``s`` the median rendered depth at ``T0``. No re-basing is needed:
-the increments stay far below the range where the left-multiplied exponential loses accuracy,
-and Adam's moments keep referring to the same parameters throughout. ``phi`` is the paper's
-Lie-algebra rotation update ``R <- exp([phi]x) R``; ``rho`` is a translation in camera axes in
-units of the scene depth, so ``lr`` means the same for metres and arbitrary COLMAP units.
+For each pyramid level (one level in the paper):
+
+1. render at the level's initial pose T0 and choose the mask from it (Eqs. laplacian_score and
+   binary_mask; :mod:`.masks`);
+2. each iteration: render at the current pose, masked L1 against the query (Eq. photo_loss), one
+   Adam step on the pose parameters, cosine-annealed learning rate;
+3. keep the best-loss pose; stop early when the loss stalls.
+
+Pose parameters (:mod:`.pose_parameters`): by default one *cumulative* increment
+``xi = [rho, phi]`` (``[6]``) with the pose ``se3_exp([s rho, phi]) @ T0``, ``s`` the median rendered
+depth at ``T0``: ``phi`` is the paper's Lie-algebra update ``R <- exp([phi]x) R`` and ``rho`` a
+translation in camera axes in units of the scene depth, so ``lr`` means the same for metres and
+arbitrary COLMAP units. ``pose_parameters=absolute`` is the released code's reading instead.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 
-from lsgsfw.geometry import apply_increment, make_pose, so3_exp
 from lsgsfw.imaging import scale_image_and_camera
-from lsgsfw.plugin.schema import to_schema
 from lsgsfw.interfaces import Refiner, Renderer
+from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RefineResult
 
 from .config import LaplacianRefinerConfig
-from .masks import authors_variance_mask, laplacian_patch_mask
-
-MASKS = ("laplacian", "none", "authors_variance")
+from .masks import MASKS, PixelMask, PixelWeights
+from .pose_parameters import POSE_PARAMETERS, PoseParameters
 
 
 def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -48,6 +52,15 @@ class Level:
 
 
 @dataclass
+class LevelStart:
+    """What a level's first render fixes: the loss weights and the query as the loss compares it."""
+
+    weights: PixelWeights
+    query: torch.Tensor  # [h, w, 3], standardised when the mask says so
+    info: dict[str, Any]
+
+
+@dataclass
 class Track:
     """Best pose seen at one level (losses are only comparable within a level)."""
 
@@ -56,21 +69,43 @@ class Track:
     iteration: int = -1
 
 
+@dataclass
+class Progress:
+    """Everything a refinement records, across levels."""
+
+    poses: list[torch.Tensor] = field(default_factory=list)  # [4, 4] rendered at each iteration
+    losses: list[float] = field(default_factory=list)
+    tracks: list[Track] = field(default_factory=list)
+    levels: list[dict[str, Any]] = field(default_factory=list)
+    stop_reason: str = "max_iterations"
+    stop_details: str = ""
+    loop_seconds: float = 0.0
+
+    def stop(self, reason: str, details: str) -> None:
+        self.stop_reason, self.stop_details = reason, details
+
+    @property
+    def broken(self) -> bool:
+        """A non-finite render, loss or gradient ended the run."""
+        return self.stop_reason.startswith("non_finite")
+
+
 class LaplacianRefiner(Refiner):
-    """Adam on a se(3) increment with the Laplacian reliability mask; see the module doc."""
+    """Adam on the camera pose with a reliability mask; see the module doc."""
 
     def __init__(self, cfg: Any = None) -> None:
         self.cfg = to_schema(LaplacianRefinerConfig, cfg)
-        if self.cfg.mask not in MASKS:
-            raise ValueError(f"refiner.mask must be one of {', '.join(MASKS)}, got {self.cfg.mask!r}")
+        self.mask: PixelMask = MASKS.build(self.cfg.mask)
+        if self.cfg.pose_parameters not in POSE_PARAMETERS:
+            raise ValueError(f"refiner.pose_parameters must be one of {', '.join(POSE_PARAMETERS)}, got {self.cfg.pose_parameters!r}")
         if self.cfg.translation_scale not in ("median_depth", "none"):
             raise ValueError(f"refiner.translation_scale must be 'median_depth' or 'none', got {self.cfg.translation_scale!r}")
         if self.cfg.rotation_pivot not in ("camera", "scene"):
             raise ValueError(f"refiner.rotation_pivot must be 'camera' or 'scene', got {self.cfg.rotation_pivot!r}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
             raise ValueError(f"refiner.early_stopping_levels must be 'last' or 'all', got {self.cfg.early_stopping_levels!r}")
-        if self.cfg.iterations < 1 or self.cfg.pyramid_levels < 1:
-            raise ValueError("refiner.iterations and refiner.pyramid_levels must be >= 1")
+        if self.cfg.iterations < 1 or self.cfg.pyramid_levels < 1 or self.cfg.scheduler_t_max < 0:
+            raise ValueError("refiner.iterations and refiner.pyramid_levels must be >= 1, refiner.scheduler_t_max >= 0")
         split = list(self.cfg.level_split)
         if split and (len(split) != self.cfg.pyramid_levels or min(split) <= 0):
             raise ValueError(
@@ -78,7 +113,46 @@ class LaplacianRefiner(Refiner):
                 f"refiner.level_split=[] splits evenly"
             )
 
-    # ------------------------------------------------------------------ setup
+    # ------------------------------------------------------------------ the steps
+    def refine(
+        self,
+        query: torch.Tensor,
+        camera: Camera,
+        init_cam_from_world: torch.Tensor,
+        scene: GaussianScene,
+        renderer: Renderer,
+    ) -> RefineResult:
+        """Refine ``init_cam_from_world`` ``[4, 4]`` for ``query`` ``[H, W, 3]``.
+
+        ``pose_history[i]`` is the pose rendered at iteration i (``[0]`` the initial pose) and
+        ``loss_history[i]`` its loss at that iteration's resolution. The returned pose is the
+        best-loss pose of the finest pyramid level reached.
+        """
+        start_time = time.perf_counter()
+        render_dtype = scene.dtype if scene is not None else torch.float32
+        init = init_cam_from_world.detach().to(torch.float64)
+        pose = POSE_PARAMETERS[self.cfg.pose_parameters](init, self.cfg)
+        optimizer, scheduler = self._optimizer(pose)
+        progress = Progress()
+        levels = self._levels(query.detach(), camera)
+        for index, level in enumerate(levels):
+            start = self._start_level(level, index, pose, scene, renderer, render_dtype, progress)
+            if start is None:
+                break
+            self._optimize_level(level, start, index == len(levels) - 1, pose, optimizer, scheduler, scene, renderer, render_dtype, progress)
+            if progress.broken:
+                break
+        return self._result(init, init_cam_from_world.dtype, pose, progress, start_time)
+
+    def _optimizer(self, pose: PoseParameters):
+        """Adam with the cosine schedule (paper Sec. IV-A); the schedule's period is ``scheduler_t_max``
+        steps, or the iteration count."""
+        optimizer = torch.optim.Adam(pose.parameters(), lr=self.cfg.lr)
+        if not self.cfg.cosine_annealing:
+            return optimizer, None
+        t_max = self.cfg.scheduler_t_max or self.cfg.iterations
+        return optimizer, torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=t_max, eta_min=self.cfg.lr_min)
+
     def _levels(self, query: torch.Tensor, camera: Camera) -> list[Level]:
         """Coarse to fine; each coarser level halves the resolution; iterations by ``level_split`` (even
         when empty), the rounding remainder to the finest."""
@@ -93,151 +167,87 @@ class LaplacianRefiner(Refiner):
             levels.append(Level(level_query, level_camera, split[index]))
         return levels
 
-    def _pixel_weights(self, rgb: torch.Tensor, alpha: torch.Tensor) -> tuple[torch.Tensor, dict[str, Any]]:
-        """Loss weights ``[h, w]`` (summing to 1) from the render at the start of a level."""
+    def _start_level(self, level: Level, index: int, pose: PoseParameters, scene, renderer, render_dtype, progress: Progress) -> LevelStart | None:
+        """Step 1: render at the level's initial pose; the mask (and, at the first level, the
+        translation unit) come from it. None when that render is not finite."""
+        with torch.no_grad():
+            first = renderer.render(scene, level.camera, pose.pose().to(render_dtype))
+            if not (torch.isfinite(first.rgb).all() and torch.isfinite(first.alpha).all()):
+                progress.stop("non_finite_render", f"initial render of level {index} is not finite")
+                progress.tracks.append(Track())
+                return None
+            if index == 0:
+                pose.calibrate(first.depth, first.alpha)
+            weights, info = self.mask.select(first.rgb, first.alpha)
+        info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
+        progress.levels.append(info)
+        query = level.query.to(render_dtype)
+        return LevelStart(weights, standardize(query, weights.weights) if self.mask.standardize else query, info)
+
+    def _loss(self, rendered: torch.Tensor, start: LevelStart) -> torch.Tensor:
+        """Eq. photo_loss: the weighted mean over pixels of the channel-mean |query - render|."""
+        weights = start.weights.at(rendered)
+        if self.mask.standardize:
+            rendered = standardize(rendered, weights)
+        return ((rendered - start.query).abs().mean(-1) * weights).sum()
+
+    def _optimize_level(self, level: Level, start: LevelStart, finest: bool, pose: PoseParameters, optimizer, scheduler,
+                        scene, renderer, render_dtype, progress: Progress) -> None:
+        """Step 2 and 3: ``level.iterations`` Adam steps, the best pose tracked, early stopping."""
         cfg = self.cfg
-        valid = alpha >= cfg.min_alpha if cfg.min_alpha > 0 else torch.ones_like(alpha, dtype=torch.bool)
-        info: dict[str, Any] = {"valid_fraction": float(valid.float().mean())}
-        if not valid.any():  # nothing rendered: use every pixel rather than none
-            valid = torch.ones_like(valid)
-            info["fallback"] = "no pixel with enough alpha"
-        mask = valid
-        if cfg.mask == "laplacian":
-            mask, details = laplacian_patch_mask(rgb, valid, cfg.patch_size, cfg.tau, cfg.tau_mode)
-            info.update(threshold=details["threshold"], kept_patches=details["kept_patches"], total_patches=details["total_patches"])
-        elif cfg.mask == "authors_variance":
-            mask, details = authors_variance_mask(rgb, valid, cfg.authors_grid, cfg.authors_threshold, cfg.authors_drop_ratio)
-            info.update(details)
-        if float(mask.float().mean()) < cfg.min_mask_fraction:
-            info["fallback"] = f"mask kept {float(mask.float().mean()):.3f} < min_mask_fraction; using the valid pixels"
-            mask = valid
-        info["mask_fraction"] = float(mask.float().mean())
-        weights = mask.to(rgb.dtype)
-        return weights / weights.sum(), info
-
-    @staticmethod
-    def _depth_scale(depth: torch.Tensor, alpha: torch.Tensor) -> float:
-        seen = (alpha >= 0.5) & (depth > 0) & torch.isfinite(depth)
-        return float(depth[seen].median()) if seen.any() else 1.0
-
-    # ------------------------------------------------------------------ refine
-    def refine(
-        self,
-        query: torch.Tensor,
-        camera: Camera,
-        init_cam_from_world: torch.Tensor,
-        scene: GaussianScene,
-        renderer: Renderer,
-    ) -> RefineResult:
-        """Refine ``init_cam_from_world`` ``[4, 4]`` for ``query`` ``[H, W, 3]``.
-
-        ``pose_history[i]`` is the pose rendered at iteration i (``[0]`` the initial pose) and
-        ``loss_history[i]`` its loss at that iteration's resolution. The returned pose is the
-        best-loss pose of the finest pyramid level.
-        """
-        cfg = self.cfg
-        start_time = time.perf_counter()
-        render_dtype = scene.dtype if scene is not None else torch.float32
-        init = init_cam_from_world.detach().to(torch.float64)
-        levels = self._levels(query.detach(), camera)
-
-        increment = torch.zeros(6, dtype=torch.float64, requires_grad=True)  # [rho (depth units), phi (rad)]
-        optimizer = torch.optim.Adam([increment], lr=cfg.lr)
-        scheduler = (
-            torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=cfg.iterations, eta_min=cfg.lr_min)
-            if cfg.cosine_annealing else None
-        )
-        depth_scale: float | None = None
-        poses: list[torch.Tensor] = []
-        losses: list[float] = []
-        tracks: list[Track] = []
-        level_info: list[dict[str, Any]] = []
-        stop_reason, stop_details = "max_iterations", ""
-        loop_seconds = 0.0
-
-        def current_pose() -> torch.Tensor:
-            if cfg.rotation_pivot == "scene":
-                # rotate about the point at the median depth on the optical axis: moving along the
-                # tilt / lateral-shift ambiguity is then one parameter, not two that must cancel
-                rotation = so3_exp(increment[3:])
-                pivot = torch.tensor([0.0, 0.0, depth_scale], dtype=torch.float64)
-                translation = pivot - rotation @ pivot + increment[:3] * depth_scale
-                return make_pose(rotation, translation) @ init  # [4, 4] float64
-            step = torch.cat([increment[:3] * depth_scale, increment[3:]])
-            return apply_increment(step, init)  # [4, 4] float64
-
-        for level_index, level in enumerate(levels):
-            query_level = level.query.to(render_dtype)
-            with torch.no_grad():  # the first-iteration render: mask (and the translation unit)
-                if depth_scale is None:
-                    depth_scale = 1.0
-                first = renderer.render(scene, level.camera, current_pose().to(render_dtype))
-                if not (torch.isfinite(first.rgb).all() and torch.isfinite(first.alpha).all()):
-                    stop_reason, stop_details = "non_finite_render", f"initial render of level {level_index} is not finite"
-                    tracks.append(Track())
-                    break
-                if level_index == 0 and cfg.translation_scale == "median_depth":
-                    depth_scale = self._depth_scale(first.depth, first.alpha)
-                weights, info = self._pixel_weights(first.rgb, first.alpha)
-            info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
-            if cfg.normalize_photometry:
-                query_level = standardize(query_level, weights)
-            level_info.append(info)
-            track = Track()
-            tracks.append(track)
-            stale = 0
-            loop_start = time.perf_counter()
-            for _ in range(level.iterations):
-                iteration = len(losses)
-                optimizer.zero_grad(set_to_none=True)
-                pose = current_pose()
-                out = renderer.render(scene, level.camera, pose.to(render_dtype))
-                rendered = standardize(out.rgb, weights) if cfg.normalize_photometry else out.rgb
-                loss = ((rendered - query_level).abs().mean(-1) * weights).sum()
-                value = float(loss.detach())
-                if not math.isfinite(value):
-                    stop_reason, stop_details = "non_finite_loss", f"loss {value} at iteration {iteration}"
-                    break
-                poses.append(pose.detach())
-                losses.append(value)
-                improved = value < track.loss * (1.0 - cfg.min_delta) if math.isfinite(track.loss) else True
-                if value < track.loss:
-                    track.loss, track.pose, track.iteration = value, pose.detach(), iteration
-                loss.backward()
-                if increment.grad is None or not torch.isfinite(increment.grad).all():
-                    stop_reason, stop_details = "non_finite_gradient", f"gradient {increment.grad} at iteration {iteration}"
-                    break
-                optimizer.step()
-                if scheduler is not None:
-                    scheduler.step()
-                stale = 0 if improved else stale + 1
-                if cfg.early_stopping and stale >= cfg.patience:
-                    if level_index == len(levels) - 1:
-                        stop_reason, stop_details = "early_stop", f"no relative improvement >= {cfg.min_delta} for {stale} iterations"
-                        break
-                    if cfg.early_stopping_levels == "all":  # a stalled coarse level hands over to the next one
-                        info["handed_over_at"] = iteration
-                        break
-            loop_seconds += time.perf_counter() - loop_start
-            if stop_reason.startswith("non_finite"):
+        track = Track()
+        progress.tracks.append(track)
+        stale = 0
+        loop_start = time.perf_counter()
+        for _ in range(level.iterations):
+            iteration = len(progress.losses)
+            optimizer.zero_grad(set_to_none=True)
+            current = pose.pose()
+            loss = self._loss(renderer.render(scene, level.camera, current.to(render_dtype)).rgb, start)
+            value = float(loss.detach())
+            if not math.isfinite(value):
+                progress.stop("non_finite_loss", f"loss {value} at iteration {iteration}")
                 break
+            progress.poses.append(current.detach())
+            progress.losses.append(value)
+            improved = value < track.loss * (1.0 - cfg.min_delta) if math.isfinite(track.loss) else True
+            if value < track.loss:
+                track.loss, track.pose, track.iteration = value, current.detach(), iteration
+            loss.backward()
+            if not pose.gradients_finite():
+                progress.stop("non_finite_gradient", f"gradient {pose.gradients()} at iteration {iteration}")
+                break
+            optimizer.step()
+            if scheduler is not None:
+                scheduler.step()
+            stale = 0 if improved else stale + 1
+            if cfg.early_stopping and stale >= cfg.patience:
+                if finest:
+                    progress.stop("early_stop", f"no relative improvement >= {cfg.min_delta} for {stale} iterations")
+                    break
+                if cfg.early_stopping_levels == "all":  # a stalled coarse level hands over to the next one
+                    start.info["handed_over_at"] = iteration
+                    break
+        progress.loop_seconds += time.perf_counter() - loop_start
 
-        best = next((t for t in reversed(tracks) if t.pose is not None), None)
+    def _result(self, init: torch.Tensor, dtype: torch.dtype, pose: PoseParameters, progress: Progress, start_time: float) -> RefineResult:
+        """The best pose of the finest level that has one (the initial pose when none has)."""
+        best = next((t for t in reversed(progress.tracks) if t.pose is not None), None)
         best_pose = best.pose if best is not None else init
-        history = torch.stack(poses) if poses else torch.empty(0, 4, 4, dtype=torch.float64)
+        history = torch.stack(progress.poses) if progress.poses else torch.empty(0, 4, 4, dtype=torch.float64)
         return RefineResult(
-            cam_from_world=best_pose.to(init_cam_from_world.dtype),
+            cam_from_world=best_pose.to(dtype),
             best_loss=best.loss if best is not None else math.inf,
             pose_history=history,
-            loss_history=torch.tensor(losses, dtype=torch.float64),
-            stop_reason=stop_reason,
+            loss_history=torch.tensor(progress.losses, dtype=torch.float64),
+            stop_reason=progress.stop_reason,
             diagnostics={
-                "stop_details": stop_details,
-                "iterations_run": len(losses),
+                "stop_details": progress.stop_details,
+                "iterations_run": len(progress.losses),
                 "best_iteration": best.iteration if best is not None else -1,
-                "depth_scale": depth_scale,
-                "levels": level_info,
-                "ms_per_iteration": 1000.0 * loop_seconds / max(1, len(losses)),
+                "depth_scale": pose.depth_scale,
+                "levels": progress.levels,
+                "ms_per_iteration": 1000.0 * progress.loop_seconds / max(1, len(progress.losses)),
                 "seconds": time.perf_counter() - start_time,
             },
         )

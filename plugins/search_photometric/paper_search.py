@@ -9,8 +9,7 @@ from lsgsfw.interfaces import Renderer
 from lsgsfw.types import Camera, GaussianScene, SearchProblem, SearchResult
 
 from .config import PhotometricSearchConfig
-from .rendering import render_losses
-from lsgsfw.imaging import scale_image_and_camera
+from .rendering import render_losses, search_resolution
 from .selection import discrete_gradient, paper_scores
 
 
@@ -36,7 +35,7 @@ def paper_search(cfg: PhotometricSearchConfig, problem: SearchProblem, scene: Ga
     centers = anchor[None] - distances[:, None] * direction[None]  # [S, 3]
     poses = pose_from_rotation_center(R.expand(len(centers), 3, 3), centers)  # [S, 4, 4]
 
-    query, camera = scale_image_and_camera(problem.query, problem.camera, cfg.search_scale)
+    query, camera = search_resolution(cfg, problem)
     losses, plain = render_losses(renderer, scene, camera, poses, query, cfg.batch_size, cfg.min_alpha)
     finite = torch.isfinite(losses)
     if not finite.any():
@@ -51,7 +50,6 @@ def paper_search(cfg: PhotometricSearchConfig, problem: SearchProblem, scene: Ga
         candidate_centers=centers,
         candidate_losses=losses,
         diagnostics={
-            "variant": "paper",
             "selected_index": best,
             "selected_distance": float(distances[best]),
             "argmin_loss_index": int(torch.argmin(filled)),

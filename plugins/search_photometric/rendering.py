@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import torch
 
+from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.interfaces import Renderer
-from lsgsfw.types import Camera, GaussianScene
+from lsgsfw.types import Camera, GaussianScene, SearchProblem
 
 from .losses import l1_per_candidate
 
@@ -41,3 +42,14 @@ def render_losses(
             plain.append(l1_per_candidate(rgb, query))
             selection.append(l1_per_candidate(rgb, query, alpha, min_alpha) if min_alpha > 0 else plain[-1])
     return torch.cat(selection).double(), torch.cat(plain).double()
+
+
+def search_resolution(cfg, problem: SearchProblem) -> tuple[torch.Tensor, Camera]:
+    """The query ``[h, w, 3]`` and camera the candidates are compared at: ``search_long_side`` (> 0,
+    downscaling only) or ``search_scale`` of the query's size."""
+    camera = problem.camera
+    if cfg.search_long_side > 0:
+        scale = min(1.0, cfg.search_long_side / max(camera.width, camera.height))
+    else:
+        scale = cfg.search_scale
+    return scale_image_and_camera(problem.query, camera, scale)

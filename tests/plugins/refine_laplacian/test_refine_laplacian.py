@@ -11,6 +11,7 @@ from lsgsfw.plugin import create_plugin_system
 from lsgsfw.testing import MockRenderer
 from lsgsfw.testing.contracts.refiner import plane_refine_case
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
+from lsgsfw_plugins.refine_laplacian.masks import LaplacianMaskConfig
 from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner
 
 
@@ -154,16 +155,16 @@ def test_level_split_needs_one_positive_weight_per_level(split):
 
 def test_mask_fraction_is_reported():
     case = plane_refine_case()
-    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, tau=0.5)).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, mask=LaplacianMaskConfig(tau=0.5))).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
     level = result.diagnostics["levels"][0]
     assert 0.3 < level["mask_fraction"] < 0.7 and level["kept_patches"] < level["total_patches"]
 
 
 def test_low_alpha_pixels_are_ignored():
-    """Where the map ends the render is background; those pixels do not enter the loss."""
+    """Where the map ends the render is background; with the alpha-validity mask those pixels do not enter the loss."""
     renderer = MockRenderer(extent=1.0)
     case = plane_refine_case(renderer)
-    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, mask="none")).refine(case.query, case.camera, case.init_cam_from_world, None, renderer)
+    result = LaplacianRefiner(LaplacianRefinerConfig(iterations=2, mask="alpha_valid")).refine(case.query, case.camera, case.init_cam_from_world, None, renderer)
     level = result.diagnostics["levels"][0]
     assert level["valid_fraction"] < 1.0 and math.isclose(level["mask_fraction"], level["valid_fraction"], rel_tol=1e-6)
 
@@ -176,7 +177,7 @@ def test_photometric_normalisation_undoes_an_exposure_change():
     result = LaplacianRefiner(cfg).refine(darker, case.camera, case.init_cam_from_world, None, MockRenderer())
     rot0 = float(rotation_error_deg(case.init_cam_from_world, case.gt_cam_from_world))
     assert float(rotation_error_deg(result.cam_from_world, case.gt_cam_from_world)) < 0.3 * rot0
-    raw = LaplacianRefiner(LaplacianRefinerConfig(iterations=60, normalize_photometry=False)).refine(
+    raw = LaplacianRefiner(LaplacianRefinerConfig(iterations=60, mask=LaplacianMaskConfig(standardize=False))).refine(
         darker, case.camera, case.init_cam_from_world, None, MockRenderer())
     assert rotation_error_deg(result.cam_from_world, case.gt_cam_from_world) < rotation_error_deg(raw.cam_from_world, case.gt_cam_from_world)
 

@@ -11,10 +11,10 @@ from lsgsfw.plugin import create_plugin_system
 from lsgsfw.testing import MockRenderer, tiny_camera
 from lsgsfw.testing.contracts.searcher import plane_search_problem
 from lsgsfw.types import RenderOutput
-from lsgsfw_plugins.search_photometric.config import PhotometricSearchConfig
+from lsgsfw_plugins.search_photometric.config import AuthorsReprojectionSearchConfig, PhotometricSearchConfig
 from lsgsfw_plugins.search_photometric.point_cloud import backproject_render, reprojection_mse
 from lsgsfw.imaging import scale_image_and_camera
-from lsgsfw_plugins.search_photometric.searcher import PhotometricSearcher
+from lsgsfw_plugins.search_photometric.searcher import AuthorsReprojectionSearcher, PhotometricSearcher
 
 
 def test_registered_and_built_from_a_dictconfig():
@@ -24,9 +24,34 @@ def test_registered_and_built_from_a_dictconfig():
     assert isinstance(searcher, PhotometricSearcher) and searcher.cfg.search_scale == 0.5
 
 
-def test_unknown_variant_is_a_clear_error():
-    with pytest.raises(ValueError, match="variant"):
-        PhotometricSearcher(PhotometricSearchConfig(variant="nope"))
+def test_both_searches_are_registered_components():
+    registry = create_plugin_system(store_in_hydra=False).registry
+    assert isinstance(registry.create("searcher", "photometric"), PhotometricSearcher)
+    authors = registry.create("searcher", {"name": "authors_reprojection", "window": 7})
+    assert isinstance(authors, AuthorsReprojectionSearcher) and authors.cfg.window == 7
+
+
+def test_the_old_variant_key_names_the_searcher_that_replaced_it():
+    from hydra import compose, initialize_config_module
+
+    from lsgsfw.config import store_framework_configs
+    from lsgsfw.errors import user_error_line
+    from lsgsfw.plugin import get_plugin_system
+
+    store_framework_configs()
+    get_plugin_system()
+    with initialize_config_module("lsgsfw_conf", version_base="1.3"):
+        with pytest.raises(Exception) as info:
+            compose("config", overrides=["searcher=photometric", "searcher.variant=authors"])
+    assert "searcher=authors_reprojection" in user_error_line(info.value)
+
+
+def test_search_long_side_caps_the_search_resolution():
+    case = plane_search_problem()
+    capped = PhotometricSearcher(PhotometricSearchConfig(search_long_side=32)).search(case.problem, None, MockRenderer())
+    larger = PhotometricSearcher(PhotometricSearchConfig(search_long_side=1600)).search(case.problem, None, MockRenderer())
+    assert capped.diagnostics["search_size"] == [32, 24]
+    assert larger.diagnostics["search_size"] == [case.problem.camera.width, case.problem.camera.height]  # never upscaled
 
 
 def test_invalid_anchor_depth_is_a_clear_error():
@@ -84,11 +109,11 @@ def test_search_loss_is_the_plain_l1_at_the_selected_pose():
     assert math.isclose(result.loss, float((render - query).abs().mean()), rel_tol=1e-4)
 
 
-def test_authors_variant_searches_along_the_optical_axis_without_rendering_candidates():
+def test_authors_reprojection_searches_along_the_optical_axis_without_rendering_candidates():
     renderer = MockRenderer()
     case = plane_search_problem(renderer)
     calls = renderer.calls
-    result = PhotometricSearcher(PhotometricSearchConfig(variant="authors", search_scale=0.5)).search(case.problem, None, renderer)
+    result = AuthorsReprojectionSearcher(AuthorsReprojectionSearchConfig(search_scale=0.5)).search(case.problem, None, renderer)
     assert renderer.calls - calls == 1  # only the comparable loss at the selected pose
     assert result.candidate_centers.shape == (50, 3)
     offsets = case.problem.anchor_world - result.candidate_centers
@@ -111,12 +136,12 @@ def test_backprojection_reprojects_onto_the_same_pixels():
     assert counts[0] == points.shape[0] and mse[0] < 1e-10
 
 
-def test_empty_reference_render_fails_clearly_in_the_authors_variant():
+def test_empty_reference_render_fails_clearly_in_the_authors_search():
     case = plane_search_problem()
     ref = case.problem.ref_render
     case.problem.ref_render = RenderOutput(ref.rgb, torch.zeros_like(ref.depth), torch.zeros_like(ref.alpha))
     with pytest.raises(RuntimeError, match="back-project"):
-        PhotometricSearcher(PhotometricSearchConfig(variant="authors")).search(case.problem, None, MockRenderer())
+        AuthorsReprojectionSearcher().search(case.problem, None, MockRenderer())
 
 
 class NanAfter(MockRenderer):

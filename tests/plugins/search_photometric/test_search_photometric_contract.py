@@ -1,19 +1,19 @@
-"""The photometric searcher (both variants) against the Searcher contract suite."""
+"""Both searchers of the plugin against the Searcher contract suite."""
 
 import pytest
 
 from lsgsfw.testing.contracts.searcher import SearcherContractSuite
-from lsgsfw_plugins.search_photometric.config import PhotometricSearchConfig
-from lsgsfw_plugins.search_photometric.searcher import PhotometricSearcher
+from lsgsfw_plugins.search_photometric.config import AuthorsReprojectionSearchConfig, PhotometricSearchConfig
+from lsgsfw_plugins.search_photometric.searcher import AuthorsReprojectionSearcher, PhotometricSearcher
 
 
-class TestPaperVariantContract(SearcherContractSuite):
+class TestPhotometricContract(SearcherContractSuite):
     @pytest.fixture
     def searcher(self):
         return PhotometricSearcher(PhotometricSearchConfig(search_scale=0.5))
 
 
-class TestAuthorsVariantContract(SearcherContractSuite):
+class TestAuthorsReprojectionContract(SearcherContractSuite):
     @pytest.fixture
     def searcher(self):
-        return PhotometricSearcher(PhotometricSearchConfig(variant="authors", search_scale=0.5))
+        return AuthorsReprojectionSearcher(AuthorsReprojectionSearchConfig(search_scale=0.5))

@@ -1,17 +1,37 @@
-"""Reliability masks of the refinement loss, computed from the render at the first iteration.
+"""The paper's mask (Sec. III-D, Eqs. laplacian_score and binary_mask): split the render at the
+initial pose into non-overlapping patches, score each by its mean |Laplacian|, keep the patches
+scoring at least tau, for every later iteration of the level.
 
-* :func:`laplacian_patch_mask` — the paper's mask: patch-wise mean |Laplacian| >= tau.
-* :func:`authors_variance_mask` — the authors' released code: 10x10 blocks, variance of the
-  3x3 Laplacian x 255^2 >= 0.02, dropped (full image) when at least half of the blocks pass.
+lsgsfw's reading: tau is a quantile of the scores by default (the paper gives no value), only
+pixels rendered with alpha >= min_alpha count (the edge between map and background is no texture),
+and query and render are compared after per-channel standardisation (``standardize``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import torch
 import torch.nn.functional as F
-from kornia.filters import laplacian
+
+from .base import PixelMask, PixelWeights, alpha_valid, normalized, with_fraction_floor
+
+
+@dataclass
+class LaplacianMaskConfig:
+    """Patch-wise mean |Laplacian| >= tau (``refiner/mask=laplacian``)."""
+
+    name: str = "laplacian"
+    patch_size: int = 8  # pixels (at the refinement resolution) per side of a patch
+    tau_mode: str = "quantile"  # quantile: tau is a quantile of the patch scores; absolute: a score
+    tau: float = 0.3
+    min_alpha: float = 0.5  # pixels whose initial render has lower alpha are ignored (0: keep all)
+    min_mask_fraction: float = 0.05  # a mask keeping fewer pixels than this falls back to the valid pixels
+    # standardise query and render per channel (mean, std over the kept pixels) before the L1, so an
+    # exposure / white-balance change between the query and the map does not bias the pose
+    standardize: bool = True
+
 
 LUMA = (0.299, 0.587, 0.114)
 
@@ -58,6 +78,8 @@ def laplacian_patch_mask(
     if patch_size < 1:
         raise ValueError(f"patch_size must be >= 1, got {patch_size}")
     H, W = valid.shape
+    from kornia.filters import laplacian
+
     with torch.no_grad():
         response = laplacian(_grayscale(rgb.detach()), kernel_size=3)[0, 0].abs()  # [H, W]
         inner = -F.max_pool2d(-valid.to(rgb.dtype)[None, None], 3, stride=1, padding=1)[0, 0]  # eroded valid
@@ -66,12 +88,12 @@ def laplacian_patch_mask(
         has_pixels = counts > 0
         if tau_mode == "quantile":
             if not 0.0 <= tau <= 1.0:
-                raise ValueError(f"refiner.tau must be in [0, 1] with tau_mode=quantile, got {tau}")
+                raise ValueError(f"refiner.mask.tau must be in [0, 1] with tau_mode=quantile, got {tau}")
             threshold = float(torch.quantile(scores[has_pixels], tau)) if has_pixels.any() else float("inf")
         elif tau_mode == "absolute":
             threshold = float(tau)
         else:
-            raise ValueError(f"refiner.tau_mode must be 'quantile' or 'absolute', got {tau_mode!r}")
+            raise ValueError(f"refiner.mask.tau_mode must be 'quantile' or 'absolute', got {tau_mode!r}")
         keep_patch = has_pixels & (scores >= threshold)
         mask = _patches_to_pixels(keep_patch, patch_size, H, W) & valid
     return mask, {
@@ -82,32 +104,17 @@ def laplacian_patch_mask(
     }
 
 
-def authors_variance_mask(
-    rgb: torch.Tensor, valid: torch.Tensor, grid: int = 10, threshold: float = 0.02, drop_ratio: float = 0.5
-) -> tuple[torch.Tensor, dict[str, Any]]:
-    """The authors' mask: ``grid x grid`` blocks (the last row/column take the remainder), keep
-    blocks with ``var(laplacian_3x3(block)) * 255^2 >= threshold``; the mask is dropped (all
-    ``valid`` pixels used) when at least ``drop_ratio`` of the blocks pass, or when none does.
+class LaplacianPatchMask(PixelMask):
+    def __init__(self, cfg: LaplacianMaskConfig) -> None:
+        if cfg.tau_mode not in ("quantile", "absolute"):
+            raise ValueError(f"refiner.mask.tau_mode must be 'quantile' or 'absolute', got {cfg.tau_mode!r}")
+        self.cfg = cfg
+        self.standardize = cfg.standardize
 
-    Args:
-        rgb: ``[H, W, 3]`` render at the initial pose; valid: ``[H, W]`` bool.
-    """
-    H, W = valid.shape
-    block_h, block_w = max(1, H // grid), max(1, W // grid)
-    rows = [(i * block_h, (i + 1) * block_h if i < grid - 1 else H) for i in range(grid)]
-    cols = [(j * block_w, (j + 1) * block_w if j < grid - 1 else W) for j in range(grid)]
-    mask = torch.zeros(H, W, dtype=torch.bool, device=valid.device)
-    passed = 0
-    with torch.no_grad():
-        image = rgb.detach().permute(2, 0, 1)[None]  # [1, 3, H, W]
-        for top, bottom in rows:
-            for left, right in cols:
-                if bottom - top < 2 or right - left < 2:  # reflect padding needs 2 pixels
-                    continue
-                variance = float(laplacian(image[..., top:bottom, left:right], kernel_size=3).var()) * 255.0**2
-                if variance >= threshold:
-                    mask[top:bottom, left:right] = True
-                    passed += 1
-    ratio = passed / float(grid * grid)
-    dropped = ratio >= drop_ratio or passed == 0
-    return (valid.clone() if dropped else mask & valid), {"passed_blocks": passed, "pass_ratio": ratio, "dropped": dropped}
+    def select(self, rgb: torch.Tensor, alpha: torch.Tensor) -> tuple[PixelWeights, dict[str, Any]]:
+        cfg, info = self.cfg, {}
+        valid = alpha_valid(alpha, cfg.min_alpha, info)
+        mask, details = laplacian_patch_mask(rgb, valid, cfg.patch_size, cfg.tau, cfg.tau_mode)
+        info.update(threshold=details["threshold"], kept_patches=details["kept_patches"], total_patches=details["total_patches"])
+        mask = with_fraction_floor(mask, valid, cfg.min_mask_fraction, info)
+        return PixelWeights(normalized(mask, rgb.dtype)), info
