@@ -59,6 +59,7 @@ class DensifyConfig:
     grad_threshold: float = 2e-4  # mean NDC-space gradient norm of the projected mean
     dense_fraction: float = 0.01  # split above, clone below this share of the scene extent
     prune_opacity: float = 0.005
+    prune_large: float = 0.1  # after the first opacity reset, prune Gaussians wider than this x extent; 0: never
     opacity_reset_every: int = 3000  # 0: never
 
 

@@ -22,7 +22,6 @@ from .params import NAMES, GaussianParameters
 SPLIT_CHILDREN = 2
 SPLIT_SCALE_DIVISOR = 1.6  # 0.8 x 2, the Inria trainer's
 RESET_OPACITY = 0.01
-LARGE_WORLD_FRACTION = 0.1  # after the first opacity reset, Gaussians wider than this x extent are pruned
 
 
 class AdaptiveDensityControl:
@@ -65,7 +64,8 @@ class AdaptiveDensityControl:
         counts: dict[str, int] = {}
         cfg = self.cfg
         if iteration < self.stop and iteration >= cfg.start and iteration % cfg.every == 0:
-            counts = self.densify_and_prune(optimizer, prune_large=cfg.opacity_reset_every > 0 and iteration > cfg.opacity_reset_every)
+            after_reset = cfg.opacity_reset_every > 0 and iteration > cfg.opacity_reset_every
+            counts = self.densify_and_prune(optimizer, prune_large=after_reset and cfg.prune_large > 0)
         if cfg.opacity_reset_every > 0 and iteration < self.stop and iteration > 0 and iteration % cfg.opacity_reset_every == 0:
             self.reset_opacity(optimizer)
             counts["opacity_reset"] = 1
@@ -94,7 +94,7 @@ class AdaptiveDensityControl:
         opacity = torch.sigmoid(optimizer.params.opacity_logits.detach())
         prune = opacity < self.cfg.prune_opacity
         if prune_large:
-            prune |= torch.exp(optimizer.params.log_scales.detach()).amax(-1) > LARGE_WORLD_FRACTION * self.extent
+            prune |= torch.exp(optimizer.params.log_scales.detach()).amax(-1) > self.cfg.prune_large * self.extent
         keep &= ~prune
         optimizer.keep(keep)
         self.grad_sum = torch.zeros(len(optimizer.params))

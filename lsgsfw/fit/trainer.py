@@ -113,6 +113,8 @@ class Trainer:
             loss = loss + self.densifier.regularisation(self.params)
         if not math.isfinite(float(loss.detach())):
             raise NonFiniteTraining(t, "loss")
+        if not loss.requires_grad:
+            raise NoGaussianGradients("the renderer's images do not depend on the Gaussian parameters")
         loss.backward()
         if self.params.means.grad is None and self.params.sh_dc.grad is None:
             raise NoGaussianGradients("the renderer gave the Gaussian parameters no gradient")
@@ -129,7 +131,7 @@ class Trainer:
             for key, value in self.densifier.after_step(t, self.optimizer).items():
                 self.densify_counts[key] = self.densify_counts.get(key, 0) + value
         self.iteration = t
-        return float(loss), psnr(rgb, target)
+        return float(loss.detach()), psnr(rgb, target)
 
     # --- the loop ------------------------------------------------------------------------------
 
@@ -144,7 +146,7 @@ class Trainer:
             start = time.perf_counter()
             loss, image_psnr = self.step()
             self.seconds += time.perf_counter() - start
-            if self.iteration % log_every == 0 or self.iteration == last:
+            if self.iteration % log_every == 0 or self.iteration == opts.iterations:
                 point = CurvePoint(self.iteration, loss, image_psnr, len(self.params), round(self.seconds, 3))
                 self.curves.append(point)
                 if on_log is not None:
