@@ -17,8 +17,9 @@ Where gsplat's rules and ``renderer=torch``'s differ (measured in the tests agai
 
 Rules that are the same: fragments below alpha 1/255 are skipped; a fragment that would bring the
 transmittance to 1e-4 or below ends the pixel, exclusive of itself; eps2d (0.3 by default) is
-added to the 2D covariance; the x/z, y/z clamp of the projection Jacobian at 1.3x the half field
-of view; colour = max(SH . basis(mean - camera centre) + 0.5, 0).
+added to the 2D covariance; x/z and y/z are clamped in the projection Jacobian at the image edges
+plus 0.3 times the half field of view's tangent (``(W - cx) / fx + 0.3 W / (2 fx)`` and the like);
+colour = max(SH . basis(mean - camera centre) + 0.5, 0).
 """
 
 from __future__ import annotations

@@ -9,7 +9,16 @@ from pathlib import Path
 import pytest
 import torch
 
-GSPLAT_MISSING = importlib.util.find_spec("gsplat") is None
+
+
+def _gsplat_missing() -> bool:
+    try:
+        return importlib.util.find_spec("gsplat") is None
+    except ValueError:  # sys.modules["gsplat"] is None: its import is blocked
+        return True
+
+
+GSPLAT_MISSING = _gsplat_missing()
 #: module-level mark of every test that needs gsplat (its PyTorch reference functions or its kernels)
 requires_gsplat = pytest.mark.skipif(
     GSPLAT_MISSING, reason="gsplat is not installed (optional extra: pip install -e '.[gsplat]')"
