@@ -1,4 +1,5 @@
-# AnyLoc retrieval: dense RootSIFT (default, no weights) or DINOv2 features -> VLAD -> cosine top-k
+# AnyLoc retrieval: retriever/backbone=dense_sift (default, no weights) or dinov2 features -> VLAD -> cosine top-k
 defaults:
   - anyloc_schema
+  - optional backbone: dense_sift
   - _self_

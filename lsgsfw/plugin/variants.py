@@ -31,7 +31,7 @@ Built = TypeVar("Built")
 class Variant(Generic[Built]):
     name: str
     schema: type
-    build: Callable[[Any], Built]  # called with an instance of ``schema``
+    build: Callable[..., Built]  # called with an instance of ``schema`` (and the component's context)
 
 
 class Variants(Generic[Built]):
@@ -41,7 +41,7 @@ class Variants(Generic[Built]):
         self.key = key
         self._variants: dict[str, Variant[Built]] = {}
 
-    def add(self, schema: type, build: Callable[[Any], Built]) -> None:
+    def add(self, schema: type, build: Callable[..., Built]) -> None:
         """Register ``build(cfg)`` for the variant named by ``schema``'s ``name`` default."""
         fields = {f.name: f for f in dataclasses.fields(schema)} if dataclasses.is_dataclass(schema) else {}
         name = fields["name"].default if "name" in fields else None
@@ -71,9 +71,10 @@ class Variants(Generic[Built]):
             raise ValueError(f"{self.key} needs a name (one of {', '.join(self._variants)}), got {value!r}")
         return to_schema(self.get(str(name)).schema, value)
 
-    def build(self, value: Any) -> Built:
+    def build(self, value: Any, *context: Any) -> Built:
+        """The variant of ``value`` (see :meth:`config`) built with ``build(cfg, *context)``."""
         cfg = self.config(value)
-        return self.get(cfg.name).build(cfg)
+        return self.get(cfg.name).build(cfg, *context)
 
     def store(self, registry: Registry, group: str) -> None:
         """Make every variant an option of the nested config group ``group`` (``"refiner/mask"``)."""

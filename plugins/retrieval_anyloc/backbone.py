@@ -8,6 +8,10 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
+from lsgsfw.plugin.variants import Variants
+
+from .config import DenseSiftBackboneConfig, DinoV2BackboneConfig
+
 
 class DenseBackbone(ABC):
     """Turns an image into a set of L2-normalised local descriptors."""
@@ -41,26 +45,24 @@ def resize_long_side(image: torch.Tensor, long_side: int) -> torch.Tensor:
     return F.interpolate(chw, size=size, mode="bilinear", align_corners=False, antialias=scale < 1)
 
 
+def _dense_sift(cfg: Any, image_size: int) -> DenseBackbone:
+    from .dense_sift import DenseSiftBackbone
+
+    return DenseSiftBackbone(image_size=image_size, bin_sizes=list(cfg.bin_sizes), stride=cfg.stride, min_contrast=cfg.min_contrast)
+
+
+def _dinov2(cfg: Any, image_size: int) -> DenseBackbone:
+    from .dinov2_backbone import DinoV2Backbone
+
+    return DinoV2Backbone(model=cfg.model, checkpoint=cfg.checkpoint, layer=cfg.layer, facet=cfg.facet, image_size=image_size, device=cfg.device)
+
+
+#: the backbones by name (``retriever/backbone=<name>``); a new one is a module and one ``BACKBONES.add``
+BACKBONES: Variants[DenseBackbone] = Variants("retriever.backbone")
+BACKBONES.add(DenseSiftBackboneConfig, _dense_sift)
+BACKBONES.add(DinoV2BackboneConfig, _dinov2)
+
+
 def make_backbone(cfg: Any) -> DenseBackbone:
-    """The backbone named by ``cfg.backbone`` (``dense_sift`` or ``dinov2``)."""
-    if cfg.backbone == "dense_sift":
-        from .dense_sift import DenseSiftBackbone
-
-        return DenseSiftBackbone(
-            image_size=cfg.image_size,
-            bin_sizes=list(cfg.sift_bin_sizes),
-            stride=cfg.sift_stride,
-            min_contrast=cfg.sift_min_contrast,
-        )
-    if cfg.backbone == "dinov2":
-        from .dinov2_backbone import DinoV2Backbone
-
-        return DinoV2Backbone(
-            model=cfg.dinov2_model,
-            checkpoint=cfg.dinov2_checkpoint,
-            layer=cfg.dinov2_layer,
-            facet=cfg.dinov2_facet,
-            image_size=cfg.image_size,
-            device=cfg.device,
-        )
-    raise ValueError(f"unknown retriever.backbone {cfg.backbone!r}; choose dense_sift or dinov2")
+    """The backbone selected by the retriever config's ``backbone`` (a name or its node)."""
+    return BACKBONES.build(cfg.backbone, cfg.image_size)

@@ -132,7 +132,7 @@ class DenseSiftBackbone(DenseBackbone):
         self.image_size = int(image_size)
         self.bin_sizes = [int(b) for b in (bin_sizes or [4, 6])]
         if not self.bin_sizes or min(self.bin_sizes) < 1 or stride < 1:
-            raise ValueError(f"retriever.sift_bin_sizes must be positive and sift_stride >= 1, got {self.bin_sizes}, {stride}")
+            raise ValueError(f"retriever.backbone.bin_sizes must be positive and retriever.backbone.stride >= 1, got {self.bin_sizes}, {stride}")
         self.stride = int(stride)
         self.min_contrast = float(min_contrast)
 

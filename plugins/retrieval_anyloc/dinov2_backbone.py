@@ -27,13 +27,13 @@ def load_dinov2_checkpoint(model: str, path: str | Path | None) -> DinoVisionTra
     if path is None:
         raise FileNotFoundError(
             f"the dinov2 backbone needs a checkpoint: download {checkpoint_file_name(model)} from {where} "
-            f"and set retriever.dinov2_checkpoint=/path/to/{checkpoint_file_name(model)}"
+            f"and set retriever.backbone.checkpoint=/path/to/{checkpoint_file_name(model)}"
         )
     path = Path(path).expanduser()
     if not path.is_file():
         raise FileNotFoundError(
             f"DINOv2 checkpoint {path} does not exist: put {checkpoint_file_name(model)} (from {where}) there "
-            f"or point retriever.dinov2_checkpoint at it"
+            f"or point retriever.backbone.checkpoint at it"
         )
     state = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(state, dict):
@@ -104,13 +104,13 @@ class DinoV2Backbone(DenseBackbone):
         network: DinoVisionTransformer | None = None,
     ) -> None:
         if model not in ARCHS:
-            raise ValueError(f"unknown retriever.dinov2_model {model!r}; choose one of {', '.join(ARCHS)}")
+            raise ValueError(f"unknown retriever.backbone.model {model!r}; choose one of {', '.join(ARCHS)}")
         if facet not in FACETS:
-            raise ValueError(f"unknown retriever.dinov2_facet {facet!r}; choose one of {', '.join(FACETS)}")
+            raise ValueError(f"unknown retriever.backbone.facet {facet!r}; choose one of {', '.join(FACETS)}")
         self.model = model
         self.layer = ARCHS[model].anyloc_layer if layer is None else int(layer)
         if not 0 <= self.layer < ARCHS[model].depth:
-            raise ValueError(f"retriever.dinov2_layer={self.layer} out of range for {model} (0..{ARCHS[model].depth - 1})")
+            raise ValueError(f"retriever.backbone.layer={self.layer} out of range for {model} (0..{ARCHS[model].depth - 1})")
         self.facet = facet
         self.image_size = int(image_size)
         self.device = torch.device(device)

@@ -38,8 +38,9 @@ def test_second_build_reads_the_cache(database, renderer, tmp_path):
 
 @pytest.mark.parametrize(
     "override",
-    [{"num_clusters": 6}, {"image_size": 128}, {"sift_stride": 6}, {"sift_bin_sizes": [4]}, {"seed": 1}, {"aggregation": "gem"}],
-    ids=lambda o: next(iter(o)),
+    [{"num_clusters": 6}, {"image_size": 128}, {"backbone": {"name": "dense_sift", "stride": 6}},
+     {"backbone": {"name": "dense_sift", "bin_sizes": [4]}}, {"seed": 1}, {"aggregation": "gem"}],
+    ids=["num_clusters", "image_size", "backbone.stride", "backbone.bin_sizes", "seed", "aggregation"],
 )
 def test_a_changed_setting_does_not_reuse_the_cache(database, renderer, tmp_path, override):
     build(database, renderer, tmp_path)

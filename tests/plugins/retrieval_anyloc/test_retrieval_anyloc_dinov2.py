@@ -55,9 +55,9 @@ def test_checkpoint_round_trip_is_strict_and_exact(vits_checkpoint):
 
 
 def test_missing_checkpoint_says_where_to_put_it(tmp_path):
-    with pytest.raises(FileNotFoundError, match="dinov2_vitg14_pretrain.pth.*dinov2_checkpoint"):
+    with pytest.raises(FileNotFoundError, match="dinov2_vitg14_pretrain.pth.*backbone.checkpoint"):
         load_dinov2_checkpoint("vitg", tmp_path / "dinov2_vitg14_pretrain.pth")
-    with pytest.raises(FileNotFoundError, match="retriever.dinov2_checkpoint"):
+    with pytest.raises(FileNotFoundError, match="retriever.backbone.checkpoint"):
         load_dinov2_checkpoint("vitb", None)
 
 
@@ -114,7 +114,7 @@ def test_retriever_with_dinov2_backbone(vits_checkpoint, tmp_path):
 
     renderer = MockRenderer()
     database = grid_database(renderer, nx=2, ny=2)
-    cfg = make_cfg(backbone="dinov2", dinov2_model="vits", dinov2_checkpoint=str(vits_checkpoint), image_size=84,
+    cfg = make_cfg(backbone={"name": "dinov2", "model": "vits", "checkpoint": str(vits_checkpoint)}, image_size=84,
                    num_clusters=4, db_augmentation=False)
     retriever = AnyLocRetriever(cfg)
     retriever.build(database, cache_dir=tmp_path)
