@@ -6,10 +6,11 @@
 #   2 install   the [gsplat] extra (skipped when gsplat imports already)   -> install.log
 #   3 compile   gsplat's CUDA kernels, JIT-built on first use for this GPU  -> compile.log (its time)
 #   4 tests     the renderer_gsplat tests, CUDA ones included              -> tests.log, tests.xml
-#   5 timing    renderer=gsplat fwd and fwd+bwd ms on the benchmark views   -> render_timing.jsonl
-#   6 localize  the main job with pipeline.device=cuda renderer=gsplat      -> localize/ (report.md,
+#   5 localize  the main job with pipeline.device=cuda renderer=gsplat      -> localize/ (report.md,
 #               summary.json); its accuracy table and per-stage times are printed
-#   steps.tsv: step, exit status, seconds.  A failed step is recorded and the next ones still run.
+#   6 timing    renderer=gsplat fwd and fwd+bwd ms on the benchmark views   -> render_timing.jsonl
+#   steps.tsv: step, exit status, seconds.  A failed step is recorded and the next ones still run;
+#   each step's time limit is cut to what is left of the 10 minutes (BUDGET_S, default 570 s).
 #
 # usage: benchmarks/gpu_check.sh [--dry-run] [--out DIR] [--preset tiny|small] [--queries N]
 #   --dry-run  runs what needs no GPU (env, and the main job's config composed with
@@ -41,6 +42,7 @@ mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 : > "$OUT/steps.tsv"
 START=$SECONDS
+DEADLINE=$((START + ${BUDGET_S:-570}))
 
 # step NAME TIMEOUT_S NEEDS_GPU(0|1) COMMAND...: run (or, dry and needing the GPU, only print) the
 # command with a time limit, its output to the terminal and NAME.log, its status to steps.tsv
@@ -50,6 +52,13 @@ step() {
   echo "== $name: $*"
   if [ "$DRY_RUN" = 1 ] && [ "$gpu" = 1 ]; then
     printf '%s\tdry-run\t0\n' "$name" >> "$OUT/steps.tsv"
+    return 0
+  fi
+  local left=$((DEADLINE - SECONDS))
+  [ "$left" -lt "$limit" ] && limit=$left
+  if [ "$limit" -le 0 ]; then
+    echo "== $name skipped: the time budget is spent"
+    printf '%s\tno-time\t0\n' "$name" >> "$OUT/steps.tsv"
     return 0
   fi
   local t0=$SECONDS
@@ -71,7 +80,7 @@ try:
 except FileNotFoundError:
     print("nvidia-smi not found")
 '
-cp "$OUT/env.log" "$OUT/env.txt"
+[ -f "$OUT/env.log" ] && cp "$OUT/env.log" "$OUT/env.txt"
 if [ "$DRY_RUN" = 0 ] && ! grep -q "cuda available True" "$OUT/env.txt"; then
   echo "gpu_check.sh: CUDA is not available to $PYTHON (see $OUT/env.txt); --dry-run runs the steps that need no GPU" >&2
   exit 2
@@ -94,21 +103,22 @@ assert _C is not None, "gsplat did not build its CUDA extension (is nvcc on PATH
 print(f"gsplat CUDA extension ready in {time.perf_counter() - t:.1f} s")
 '
 
-step tests 240 1 "$PYTHON" -m pytest -q tests/plugins/renderer_gsplat -m "slow or not slow" -rs --junitxml="$OUT/tests.xml"
-
-step timing 120 1 "$PYTHON" benchmarks/gsplat_timing.py --device cuda --out "$OUT/render_timing.jsonl"
+step tests 180 1 "$PYTHON" -m pytest -q tests/plugins/renderer_gsplat -m "slow or not slow" -rs --junitxml="$OUT/tests.xml" \
+  --ignore=tests/plugins/renderer_gsplat/test_gpu_check_dry_run.py
 
 LOCALIZE=(localize "dataset.preset=$PRESET" pipeline.device=cuda renderer=gsplat progress=false "hydra.run.dir=$OUT/localize")
 [ -n "$QUERIES" ] && LOCALIZE+=("query.limit=$QUERIES")
 if [ "$DRY_RUN" = 1 ]; then  # the main job's config, composed (needs no GPU): what the GPU run would use
   step compose 120 0 "$PYTHON" -m lsgsfw.cli "${LOCALIZE[@]}" --cfg job
-  cp "$OUT/compose.log" "$OUT/localize_config.yaml"
+  [ -f "$OUT/compose.log" ] && cp "$OUT/compose.log" "$OUT/localize_config.yaml"
 fi
 step localize 300 1 env LSGSFW_CACHE="${LSGSFW_CACHE:-$OUT/cache}" "$PYTHON" -m lsgsfw.cli "${LOCALIZE[@]}"
 if [ -f "$OUT/localize/report.md" ]; then
   echo "== accuracy and per-stage times ($OUT/localize/report.md)"
   cat "$OUT/localize/report.md"
 fi
+
+step timing 120 1 "$PYTHON" benchmarks/gsplat_timing.py --device cuda --out "$OUT/render_timing.jsonl"
 
 echo "== steps (step, exit status, seconds); total $((SECONDS - START)) s; everything is in $OUT"
 cat "$OUT/steps.tsv"

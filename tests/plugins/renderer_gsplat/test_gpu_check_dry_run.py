@@ -36,3 +36,12 @@ def test_dry_run_composes_the_cuda_job_and_lists_the_gpu_steps(tmp_path):
 def test_an_unknown_argument_is_refused():
     done = subprocess.run(["bash", str(SCRIPT), "--gpu", "7"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "unknown argument --gpu" in done.stderr
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="checks the refusal on a machine without CUDA")
+def test_without_cuda_the_full_run_stops_after_the_environment(tmp_path):
+    out = tmp_path / "check"
+    done = subprocess.run(["bash", str(SCRIPT), "--out", str(out)], cwd=ROOT, env=dict(os.environ, PYTHON=sys.executable),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip().startswith("gpu_check.sh: CUDA is not available"), done.stderr
+    assert [line.split("\t")[0] for line in (out / "steps.tsv").read_text().splitlines()] == ["env"]  # nothing after it ran
