@@ -56,3 +56,12 @@ def test_port_agrees_with_the_official_outputs(stored, port_net):
         "pose2to1_translation_direction", "attention", "match_ref_pixel",
     }
     assert all(value <= case.TOLERANCE for value in worst.values()), worst
+
+
+def test_comparison_detects_a_one_percent_rope_frequency_change(stored, tmp_path):
+    images, reference, meta = stored
+    shapes = {name: tuple(shape) for name, shape in meta["parameter_shapes"].items()}
+    config = dict(meta["official_config"], pos_embed="RoPE101")  # read by load_network from config.json
+    net = load_network(case.write_hub_checkpoint(seeded_state_dict(shapes, meta["weight_seed"]), tmp_path / "hub", config))
+    worst = case.max_differences(reference, case.port_outputs(net, images))
+    assert worst["attention"] > case.TOLERANCE and worst["pose2to1_rotation"] > case.TOLERANCE

@@ -53,3 +53,11 @@ def test_port_agrees_with_the_official_outputs(stored, name, tmp_path):
     worst = case.max_differences(reference[name], case.port_outputs(name, backbone, images))
     assert {"value_rows", "value_mean", "cls_token", "patch_tokens_rows", "patch_tokens_mean"} <= set(worst)
     assert all(value <= case.TOLERANCE for value in worst.values()), worst
+
+
+def test_comparison_detects_position_interpolation_without_the_offset(stored, tmp_path, monkeypatch):
+    images, reference, meta = stored
+    monkeypatch.setattr(DinoVisionTransformer, "interpolate_offset", 0.0)
+    backbone = case.build_port("swiglu", official_state(meta, "swiglu"), tmp_path)
+    worst = case.max_differences(reference["swiglu"], case.port_outputs("swiglu", backbone, images))
+    assert worst["value_rows"] > case.TOLERANCE and worst["cls_token"] > case.TOLERANCE
