@@ -51,6 +51,11 @@ class Variants(Generic[Built]):
             raise ValueError(f"{self.key}={name} is registered twice")
         self._variants[name] = Variant(name, schema, build)
 
+    def remove(self, name: str) -> None:
+        """Forget the variant ``name`` (a test's or an unloaded plugin's); unknown names raise."""
+        self.get(name)
+        del self._variants[name]
+
     def names(self) -> list[str]:
         """Registration order (the built-in ones first)."""
         return list(self._variants)
