@@ -91,15 +91,12 @@ def build_renderer(args):
         overrides.append(f"sh_degree={args.sh_degree}")
     if args.antialiased:
         overrides.append("antialiased=true")
-    registry = get_registry()
-    try:
-        defaults = OmegaConf.structured(registry.default_config("renderer", args.renderer))
-        cfg = OmegaConf.merge(defaults, OmegaConf.from_dotlist(overrides))
+    try:  # the registry merges the options onto the renderer's schema: an unknown key or a bad value fails there
+        return get_registry().create("renderer", OmegaConf.merge({"name": args.renderer}, OmegaConf.from_dotlist(overrides)))
     except UnknownComponentError as exc:
         raise SystemExit(f"lsgsfw render: {exc}") from None
     except OmegaConfBaseException as exc:
         raise SystemExit(f"lsgsfw render: bad option for renderer {args.renderer!r}: {exc}") from None
-    return registry.create("renderer", cfg)
 
 
 def output_paths(out: Path) -> tuple[Path, Path, Path]:

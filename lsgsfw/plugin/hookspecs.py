@@ -34,9 +34,12 @@ def lsgsfw_register(registry: Registry) -> None:
     :param lsgsfw.plugin.Registry registry: call ``registry.add(kind, name, factory, schema)``
         for every component the plugin provides. ``kind`` is one of :data:`lsgsfw.plugin.KINDS`
         (``renderer``, ``retriever``, ``relpose``, ``searcher``, ``refiner``, ``dataset``);
-        ``factory(cfg)`` builds the component from its config node (an instance of ``schema``, a
-        dataclass whose ``name`` field defaults to ``name``). The schema is stored in Hydra's
-        ConfigStore under group ``kind``, so ``kind=name`` selects it on the command line.
+        ``factory(cfg)`` builds the component from its config, which :meth:`Registry.create` has
+        merged onto ``schema`` (a dataclass whose ``name`` field defaults to ``name``), so ``cfg``
+        is a typed DictConfig whatever the caller passed. The schema is stored in Hydra's
+        ConfigStore under group ``kind``, so ``kind=name`` selects it on the command line. Named
+        variants inside a component (the refiner's masks) are options of a nested group, stored
+        with ``registry.add_config_option`` (see :class:`lsgsfw.plugin.variants.Variants`).
 
     Called once per plugin; an exception is reported as that plugin's failure and the other plugins
     still register. The implementation may have another name if it is marked
