@@ -36,15 +36,14 @@ def camera_rays(K: np.ndarray, cam_from_world: np.ndarray, grid: RayGrid, motion
     """
     R, t = cam_from_world[:3, :3], cam_from_world[:3, 3]
     centre = -R.T @ t
-    u, v = grid.uv()
-    cam = np.column_stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))])
-    d = cam @ R  # rows: R^T (x, y, 1)
-    o = np.broadcast_to(centre, d.shape).copy()
+    x = (grid.u0 + np.arange(grid.nu) * grid.du - K[0, 2]) / K[0, 0]  # [nu]
+    y = (grid.v0 + np.arange(grid.nv) * grid.dv - K[1, 2]) / K[1, 1]  # [nv]
+    d = x[None, :, None] * R[0] + y[:, None, None] * R[1] + R[2]  # [nv, nu, 3] = R^T (x, y, 1)
+    o = np.broadcast_to(centre, d.shape)
     if motion is not None and np.any(motion):
-        times = subsample_times(s)
-        rows, cols = np.divmod(np.arange(len(u)), grid.nu)
-        o += times[rows % s, cols % s][:, None] * motion[None, :]
-    return o, d
+        times = np.tile(subsample_times(s), (grid.nv // s + 1, grid.nu // s + 1))[: grid.nv, : grid.nu]  # [nv, nu]
+        o = o + times[..., None] * motion
+    return np.ascontiguousarray(o.reshape(-1, 3)), d.reshape(-1, 3)
 
 
 def box_filter(values: np.ndarray, height: int, width: int, s: int) -> np.ndarray:

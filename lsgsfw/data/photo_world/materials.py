@@ -23,6 +23,7 @@ SEMANTIC_NAMES = ("sky", "ground", "water", "wall", "glass", "roof", "roof_box",
 SKY, GROUND, WATER, WALL, GLASS, ROOF, ROOF_BOX, CAR, TREE, POLE, WIRE, MARKER = range(len(SEMANTIC_NAMES))
 GLASS_F0, WATER_F0 = 0.08, 0.02  # coated facade glass reflects more than water at normal incidence
 WATER_ALBEDO = np.array([0.05, 0.085, 0.09])
+SHALLOW_ALBEDO, ALGAE_ALBEDO = np.array([0.2, 0.22, 0.14]), np.array([0.16, 0.24, 0.1])
 GROUND_GREY = np.array([0.45, 0.45, 0.45])  # ground of test scenes without a layout
 
 # Box faces by outward local normal: 0 +x, 1 -x, 2 +y, 3 -y, 4 top, 5 bottom.
@@ -150,6 +151,15 @@ def _canopy_albedo(points: np.ndarray, colour: np.ndarray, prim: np.ndarray) -> 
     return colour * (clumps * leaves)[:, None]
 
 
+def _water_albedo(ponds: sc.Ponds, points: np.ndarray, prim: np.ndarray) -> np.ndarray:
+    """What shows through the water: dark depths, shallows and weed near the shore, drifting algae."""
+    rel = (points[:, :2] - ponds.centre[prim]) / ponds.radii[prim]
+    shallow = np.clip((np.sqrt((rel * rel).sum(1)) - 0.65) / 0.35, 0.0, 1.0) ** 2
+    algae = np.clip(fbm(points[:, 0], points[:, 1], 0.15, 3, 93) * 3.0, 0.0, 1.0)
+    colour = WATER_ALBEDO[None] * (1.0 - shallow[:, None]) + SHALLOW_ALBEDO[None] * shallow[:, None]
+    return colour * (1.0 - 0.4 * algae[:, None]) + ALGAE_ALBEDO[None] * 0.4 * algae[:, None]
+
+
 def surfaces(scene: sc.PhotoScene, hits: Hits, points: np.ndarray, d: np.ndarray) -> Surface:
     """The :class:`Surface` at ``points [n, 3]`` hit by rays of direction ``d [n, 3]``."""
     n = len(points)
@@ -159,7 +169,7 @@ def surfaces(scene: sc.PhotoScene, hits: Hits, points: np.ndarray, d: np.ndarray
         out.albedo[rows] = GROUND_GREY if scene.layout is None else tex.ground_albedo(points[rows, 0], points[rows, 1], scene.layout)
         out.semantic[rows] = GROUND
     rows = np.flatnonzero(hits.kind == KIND_POND)
-    out.albedo[rows] = WATER_ALBEDO
+    out.albedo[rows] = _water_albedo(scene.ponds, points[rows], hits.prim[rows])
     out.f0[rows] = WATER_F0
     out.semantic[rows] = WATER
     rows = np.flatnonzero(hits.kind == KIND_BOX)

@@ -244,29 +244,32 @@ def _trees(layout: CityLayout, terrain: Terrain) -> tuple[Ellipsoids, list[tuple
 
 
 def _ponds(layout: CityLayout, terrain: Terrain, photo: PhotoWorldParams, rng: np.random.Generator) -> Ponds:
-    """A pond inside the path ring of some park blocks, shrunk until no tree crown overlaps it."""
+    """A pond in some park blocks, where the block has most room between its trees and edges."""
     centres, radii, levels = [], [], []
     x0, y0, x1, y1 = layout.bounds
+    trees = layout.trees
     for i in range(len(layout.block_lo_x)):
         for j in range(len(layout.block_lo_y)):
             if layout.block_kinds[i, j] != tex.BLOCK_PARK or rng.uniform() >= photo.pond_probability:
                 continue
-            bx0, bx1 = max(layout.block_lo_x[i], x0), min(layout.block_hi_x[i], x1)
-            by0, by1 = max(layout.block_lo_y[j], y0), min(layout.block_hi_y[j], y1)
-            if bx1 - bx0 < 20 or by1 - by0 < 20:
+            bx0, bx1 = max(layout.block_lo_x[i], x0) + 4.0, min(layout.block_hi_x[i], x1) - 4.0
+            by0, by1 = max(layout.block_lo_y[j], y0) + 4.0, min(layout.block_hi_y[j], y1) - 4.0
+            ratio, flip = rng.uniform(0.55, 1.0), rng.uniform() < 0.5
+            if bx1 - bx0 < 12 or by1 - by0 < 12:
                 continue
-            cx, cy = (layout.block_lo_x[i] + layout.block_hi_x[i]) / 2, (layout.block_lo_y[j] + layout.block_hi_y[j]) / 2
-            ring = 0.3 * min(layout.block_hi_x[i] - layout.block_lo_x[i], layout.block_hi_y[j] - layout.block_lo_y[j])
-            ratio = rng.uniform(0.6, 1.0)
-            r = ring - 2.0
-            for tx, ty, _, tr, *_ in layout.trees:  # no crown over the water
-                r = min(r, math.hypot(tx - cx, ty - cy) - tr - 1.0)
-            if r < 4.0 or not (bx0 < cx < bx1 and by0 < cy < by1):
+            gx, gy = np.meshgrid(np.linspace(bx0, bx1, 15), np.linspace(by0, by1, 15))
+            gx, gy = gx.ravel(), gy.ravel()
+            room = np.minimum.reduce([gx - bx0, bx1 - gx, gy - by0, by1 - gy])
+            if len(trees):
+                crowns = np.hypot(gx[:, None] - trees[None, :, 0], gy[:, None] - trees[None, :, 1]) - trees[None, :, 3] - 1.0
+                room = np.minimum(room, crowns.min(1))
+            best = int(np.argmax(room))
+            r = min(float(room[best]), 30.0)
+            if r < 5.0:
                 continue
-            axes = (r, r * ratio) if rng.uniform() < 0.5 else (r * ratio, r)
-            centres.append((cx, cy))
-            radii.append(axes)
-            levels.append(float(terrain.height(np.array([cx]), np.array([cy]))[0]) + 0.03)
+            centres.append((gx[best], gy[best]))
+            radii.append((r, r * ratio) if flip else (r * ratio, r))
+            levels.append(float(terrain.height(gx[best : best + 1], gy[best : best + 1])[0]) + 0.03)
     if not centres:
         return Ponds()
     return Ponds(np.array(centres), np.array(radii), np.array(levels))
@@ -315,12 +318,34 @@ def _capsules_from_rows(rows: list[tuple]) -> Capsules:
     )
 
 
+def carve_ponds(terrain: Terrain, ponds: Ponds, depth: float = 0.6, bank: float = 0.15, ring: float = 0.4) -> None:
+    """Dig each pond's basin into the hills (in place): the ground under the water sits ``depth``
+    below it, and a bank ``bank`` above the water rises or falls back to the hillside over
+    ``ring`` pond radii, so no hillside covers the water and no water floats over a slope."""
+    if terrain.heights is None or len(ponds) == 0:
+        return
+    ny, nx = terrain.heights.shape
+    xs = terrain.x0 + np.arange(nx) * terrain.cell
+    ys = terrain.y0 + np.arange(ny) * terrain.cell
+    for (cx, cy), (rx, ry), level in zip(ponds.centre, ponds.radii, ponds.z):
+        ix = slice(max(0, int((cx - (1 + ring) * rx - terrain.x0) / terrain.cell) - 1), min(nx, int((cx + (1 + ring) * rx - terrain.x0) / terrain.cell) + 2))
+        iy = slice(max(0, int((cy - (1 + ring) * ry - terrain.y0) / terrain.cell) - 1), min(ny, int((cy + (1 + ring) * ry - terrain.y0) / terrain.cell) + 2))
+        gx, gy = np.meshgrid(xs[ix], ys[iy])
+        rho = np.sqrt(((gx - cx) / rx) ** 2 + ((gy - cy) / ry) ** 2)
+        original = terrain.heights[iy, ix]
+        w = np.clip((rho - 1.0) / ring, 0.0, 1.0)
+        w = w * w * (3 - 2 * w)  # smooth bank
+        shore = (level + bank) * (1 - w) + original * w
+        terrain.heights[iy, ix] = np.where(rho < 1.0, level - depth, shore)
+
+
 def build_photo_scene(layout: CityLayout, params: SyntheticUAVParams, photo: PhotoWorldParams, rng_extras: np.random.Generator) -> PhotoScene:
     """The analytic scene of ``layout`` (see module doc); ``rng_extras`` places ponds and poles."""
     terrain = make_terrain(params, layout.bounds)
+    ponds = _ponds(layout, terrain, photo, rng_extras)
+    carve_ponds(terrain, ponds)  # before anything is set on the ground
     building_rows, bases = _building_boxes(layout, terrain)
     boxes = _boxes_from_rows(building_rows + _roof_box_rows(layout, bases) + _car_rows(layout, terrain))
     canopies, trunks = _trees(layout, terrain)
-    ponds = _ponds(layout, terrain, photo, rng_extras)
     capsules = _capsules_from_rows(trunks + _poles_and_wires(layout, terrain, photo, rng_extras))
     return PhotoScene(terrain, boxes, canopies, capsules, ponds, layout, bases)

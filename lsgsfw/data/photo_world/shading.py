@@ -5,8 +5,8 @@ colours), then the camera (:mod:`.camera`) applies exposure and white balance. A
 one lighting: the database flight has the presets' sun; the query flight gets "another day"
 (sun moved, another sky and ambient share, another white balance and exposure).
 
-Reflections trace one bounce against the terrain and the buildings (what glass and water mirror
-over the survey's distances); trees, cars and poles are left out of reflections, and reflected
+Reflections trace one bounce against the terrain and the buildings within 150 m (what glass and
+water mirror over the survey's distances); trees, cars and poles are left out of reflections, and reflected
 surfaces are lit without shadows. Terrain does not shadow itself (gentle hills).
 """
 
@@ -23,6 +23,9 @@ from . import materials as mat
 from . import scene as sc
 from . import trace
 from .params import PhotoWorldParams
+
+
+REFLECTION_REACH = 150.0  # metres: glass and water mirror buildings up to this far (beyond: terrain, sky)
 
 
 @dataclass(frozen=True)
@@ -123,8 +126,8 @@ def _reflected_radiance(scene: sc.PhotoScene, day: Day, points: np.ndarray, r: n
     bounds = trace.primitive_bounds(scene)
     buildings = np.flatnonzero(scene.boxes.role == sc.ROLE_BUILDING)
     lo, hi = bounds[trace.KIND_BOX]
-    pairs = trace.box_pairs(points, r, {trace.KIND_BOX: (lo[buildings], hi[buildings])}, t_min=0.05)
-    pairs = {k: (rays, buildings[prims]) for k, (rays, prims) in pairs.items()}
+    rays, prims = trace.grid_pairs(points, r, lo[buildings], hi[buildings], max_distance=REFLECTION_REACH)
+    pairs = {trace.KIND_BOX: (rays, buildings[prims])}
     hits = trace.closest_hits(scene, points, r, pairs, t_min=0.05)
     out = sky_radiance(day, r)
     seen = hits.kind != trace.KIND_SKY

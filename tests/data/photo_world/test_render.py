@@ -47,9 +47,13 @@ def make_scene(markers: np.ndarray | None = None, marker_radius: float = 0.1) ->
 
 
 class TestCameraCulling:
-    def test_screen_space_pairs_find_the_brute_force_hits(self):
+    @pytest.mark.parametrize("centre, target", [((8.0, -12.0, 14.0), (0.0, 0.0, 0.0)), ((0.5, -9.0, 3.0), (0.0, 5.0, 1.0))])
+    def test_screen_space_pairs_find_the_brute_force_hits(self, centre, target):
+        """Also from inside the scene, where the crown, the boxes and a long wire cross the near plane."""
         scene = make_scene()
-        pose = look_at(torch.tensor([8.0, -12.0, 14.0]), torch.tensor([0.0, 0.0, 0.0]), torch.tensor([0.0, 0.0, 1.0])).numpy()
+        wire = sc.Capsules(np.array([[-3.0, -30.0, 2.5]]), np.array([[3.0, 10.0, 3.5]]), np.array([0.05]), np.array([sc.ROLE_WIRE]), np.full((1, 3), 0.1))
+        scene.capsules = sc.Capsules(*(np.concatenate([getattr(scene.capsules, f), getattr(wire, f)]) for f in ("a", "b", "radius", "role", "colour")))
+        pose = look_at(torch.tensor(centre), torch.tensor(target), torch.tensor([0.0, 0.0, 1.0])).numpy()
         grid = trace.RayGrid.supersampled(W, H, 2)
         o, d, hits = cast(scene, K, pose, grid)
         brute = trace.closest_hits(scene, o, d, trace.box_pairs(o, d, trace.primitive_bounds(scene), 0.0))
@@ -135,3 +139,20 @@ class TestOtherDay:
         b = render_photo(scene, camera.K.numpy(), pose, W, H, query_day, photo, np.random.default_rng(0))
         assert np.array_equal(a.depth, b.depth) and np.array_equal(a.semantic, b.semantic)
         assert np.abs(a.image - b.image).mean() > 0.02
+
+
+class TestGridPairs:
+    def test_grid_pairs_find_every_box_the_brute_force_finds(self):
+        rng = np.random.default_rng(3)
+        centre = rng.uniform(-60, 60, (40, 2))
+        boxes = sc.Boxes(centre, rng.uniform(3, 12, (40, 2)), np.zeros(40), np.full(40, -0.5), rng.uniform(6, 40, 40),
+                         np.full(40, sc.ROLE_BUILDING), np.arange(40), np.full((40, 3), 0.5))
+        scene = sc.PhotoScene(sc.Terrain(), boxes, sc.Ellipsoids(), sc.Capsules(), sc.Ponds())
+        o = np.column_stack([rng.uniform(-70, 70, (3000, 2)), rng.uniform(0.0, 30.0, 3000)])
+        d = rng.normal(size=(3000, 3))
+        lo, hi = boxes.aabb()
+        rays, prims = trace.grid_pairs(o, d, lo, hi, cell=8.0, max_distance=500.0)
+        fast = trace.closest_hits(scene, o, d, {trace.KIND_BOX: (rays, prims)}, t_min=0.05)
+        brute = trace.closest_hits(scene, o, d, trace.box_pairs(o, d, {trace.KIND_BOX: (lo, hi)}, 0.05), t_min=0.05)
+        assert np.array_equal(fast.kind, brute.kind) and np.array_equal(fast.prim, brute.prim)
+        assert (brute.kind == trace.KIND_BOX).sum() > 300  # the test rays do meet boxes
