@@ -114,7 +114,7 @@ def run_fit(cfg: DictConfig) -> dict[str, Any]:
     def save(t: Trainer) -> None:
         save_checkpoint(checkpoint_path, {"trainer": t.state_dict(), "settings": settings, "init_source": init_source})
         last_good["iteration"] = t.iteration
-        plot_curves(t.curves, out_dir / "plots" / "fit_curves.png")
+        write_json_atomic(out_dir / "fit_curves.json", [vars(p) for p in t.curves], indent=0)  # to watch a long fit
 
     try:
         _train_with_progress(trainer, cfg, save)
