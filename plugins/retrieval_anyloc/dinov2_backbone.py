@@ -80,13 +80,16 @@ def extract_facet(network: DinoVisionTransformer, images: torch.Tensor, layer: i
 
 
 def crop_to_patch_multiple(images: torch.Tensor) -> torch.Tensor:
-    """Centre crop of ``[B, 3, H, W]`` to the largest multiple of 14 on each side (at least 14)."""
+    """Centre crop of ``[B, 3, H, W]`` to the largest multiple of 14 on each side (at least 14).
+
+    The offsets are torchvision ``CenterCrop``'s, which AnyLoc uses: half the excess rounded to
+    even (an excess of 3 starts the crop at 2, not 1)."""
     height, width = images.shape[-2:]
     if height < PATCH_SIZE or width < PATCH_SIZE:  # too small to crop: upscale to one patch
         images = F.interpolate(images, size=(max(height, PATCH_SIZE), max(width, PATCH_SIZE)), mode="bilinear", align_corners=False)
         height, width = images.shape[-2:]
     new_h, new_w = height // PATCH_SIZE * PATCH_SIZE, width // PATCH_SIZE * PATCH_SIZE
-    top, left = (height - new_h) // 2, (width - new_w) // 2
+    top, left = round((height - new_h) / 2), round((width - new_w) / 2)
     return images[..., top : top + new_h, left : left + new_w]
 
 
@@ -125,7 +128,7 @@ class DinoV2Backbone(DenseBackbone):
             checkpoint = [str(self.checkpoint.resolve()), stat.st_size, stat.st_mtime_ns]
         return {
             "backbone": "dinov2", "model": self.model, "layer": self.layer, "facet": self.facet,
-            "image_size": self.image_size, "checkpoint": checkpoint, "version": 1,
+            "image_size": self.image_size, "checkpoint": checkpoint, "version": 2,  # 2: CenterCrop offsets
         }
 
     def preprocess(self, image: torch.Tensor) -> torch.Tensor:

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from lsgsfw.testing.seeded_weights import seeded_state_dict, state_dict_fingerprint
+from lsgsfw_plugins.retrieval_anyloc.dinov2_backbone import crop_to_patch_multiple
 from lsgsfw_plugins.retrieval_anyloc.dinov2_vit import DinoVisionTransformer, build_dinov2
 
 import dinov2_reference_case as case
@@ -61,3 +62,17 @@ def test_comparison_detects_position_interpolation_without_the_offset(stored, tm
     backbone = case.build_port("swiglu", official_state(meta, "swiglu"), tmp_path)
     worst = case.max_differences(reference["swiglu"], case.port_outputs("swiglu", backbone, images))
     assert worst["value_rows"] > case.TOLERANCE and worst["cls_token"] > case.TOLERANCE
+
+
+# torchvision CenterCrop's top offset (AnyLoc crops with it) for every excess over a multiple of 14:
+# int(round(excess / 2)), Python's round-half-to-even
+CENTER_CROP_OFFSET = {0: 0, 1: 0, 2: 1, 3: 2, 4: 2, 5: 2, 6: 3, 7: 4, 8: 4, 9: 4, 10: 5, 11: 6, 12: 6, 13: 6}
+
+
+@pytest.mark.parametrize("excess", sorted(CENTER_CROP_OFFSET))
+def test_crop_to_patch_multiple_starts_where_anylocs_center_crop_does(excess):
+    rows, cols = 28 + excess, 42 + (13 - excess)
+    grid = torch.arange(rows, dtype=torch.float32)[:, None] * 1000 + torch.arange(cols, dtype=torch.float32)  # value = 1000 row + col
+    cropped = crop_to_patch_multiple(grid.expand(1, 3, rows, cols))
+    assert cropped.shape[-2:] == (28, 42)
+    assert cropped[0, 0, 0, 0] == 1000 * CENTER_CROP_OFFSET[excess] + CENTER_CROP_OFFSET[13 - excess]
