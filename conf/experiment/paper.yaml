@@ -41,7 +41,8 @@ refiner:
   mask:  # Eqs. laplacian_score, binary_mask: mean |Laplacian| per patch >= tau, chosen at the first iteration
     tau_mode: absolute  # "a predefined threshold"
     # released: var(3x3 Laplacian) * 255^2 >= 0.02, i.e. a Laplacian std of sqrt(0.02) / 255; as a mean
-    # |Laplacian| (Gaussian: std * sqrt(2 / pi)) that is 4.4e-4
+    # |Laplacian| (Gaussian: std * sqrt(2 / pi)) that is 4.4e-4. On synthetic small renders it keeps every
+    # patch, as the released test keeps every block (benchmarks/mask_threshold.py)
     tau: 4.4e-4
     min_alpha: 0.0  # every pixel of the image domain
     standardize: false  # Eq. photo_loss compares the images as they are
