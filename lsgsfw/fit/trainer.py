@@ -68,7 +68,8 @@ class Trainer:
     params: GaussianParameters
     iteration: int = 0  # iterations done
     curves: list[CurvePoint] = field(default_factory=list)
-    seconds: float = 0.0  # training time so far, over all resumes
+    seconds: float = 0.0  # training time so far (wall clock), over all resumes
+    cpu_seconds: float = 0.0  # the process's CPU time in those iterations (one thread: the time of one core)
     densify_counts: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -143,9 +144,10 @@ class Trainer:
         last = opts.iterations if until is None else min(until, opts.iterations)
         log_every, checkpoint_every = max(int(opts.log_every), 1), max(int(opts.checkpoint_every), 1)
         while self.iteration < last:
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             loss, image_psnr = self.step()
             self.seconds += time.perf_counter() - start
+            self.cpu_seconds += time.process_time() - cpu_start
             if self.iteration % log_every == 0 or self.iteration == opts.iterations:
                 point = CurvePoint(self.iteration, loss, image_psnr, len(self.params), round(self.seconds, 3))
                 self.curves.append(point)
@@ -165,6 +167,7 @@ class Trainer:
             "exposure": self.exposure.state_dict() if self.exposure is not None else None,
             "curves": [vars(p) for p in self.curves],
             "seconds": self.seconds,
+            "cpu_seconds": self.cpu_seconds,
             "densify_counts": dict(self.densify_counts),
         }
 
@@ -174,6 +177,7 @@ class Trainer:
         params = GaussianParameters.from_tensors(**{name: state["params"][name] for name in NAMES})
         trainer = cls(inputs, options, params, iteration=int(state["iteration"]),
                       curves=[CurvePoint(**p) for p in state["curves"]], seconds=float(state["seconds"]),
+                      cpu_seconds=float(state["cpu_seconds"]),
                       densify_counts=dict(state["densify_counts"]))
         trainer.optimizer.load_state_dict(state["optimizer"])
         if trainer.densifier is not None and state["densifier"] is not None:

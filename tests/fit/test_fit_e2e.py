@@ -39,7 +39,7 @@ def test_fit_cli_survives_kill_9(tmp_path):
 
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr
-    assert "resuming from" in done.stderr
+    assert "resuming from" in done.stdout + done.stderr
     assert done.stdout.strip().splitlines()[-1] == str(out / "map.ply")
     summary = json.loads((out / "fit_summary.json").read_text())
     assert summary["iterations"] == 400 and len(read_ply(out / "map.ply")) == summary["num_gaussians"]

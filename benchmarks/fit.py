@@ -1,0 +1,83 @@
+"""Benchmark of ``lsgsfw fit`` (issue 14 §3): ~40 database views at 320x240 on one core.
+
+Until the photo world exists, the capture is a stand-in: the ``small`` synthetic_uav flight with
+``--frames`` frames, every frame rendered *clean* (no query photometry) from the ground-truth map
+by renderer=torch, written as a COLMAP folder (images/, sparse/0 with the generator's 5000 sparse
+points) without a map. Names sorted, every third frame is a held-out query (never trained on).
+The fit runs as the CLI does (``python -m lsgsfw fit dataset=colmap ...``, one torch thread) and
+the script prints wall time, training time, iterations, Gaussian count and held-out PSNR / SSIM.
+
+    nice -n 19 python benchmarks/fit.py [--frames 60] [--iterations 2000] [--strategy mcmc] [FIT OVERRIDES...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+
+def build_capture(folder: Path, frames: int) -> Path:
+    """Render the stand-in capture into ``folder`` (reused when it is complete)."""
+    from lsgsfw.config import SyntheticUAVConfig
+    from lsgsfw.data.synthetic_uav import load_synthetic_uav
+    from lsgsfw.io.colmap import read_model, write_model
+    from lsgsfw.io.images import write_image
+    from lsgsfw.io.ply import read_ply
+    from lsgsfw_plugins.renderer_torch.renderer import TorchRenderer
+
+    done = folder / "capture.json"
+    if done.is_file():
+        return folder
+    dataset = load_synthetic_uav(SyntheticUAVConfig(preset="small", num_frames=frames))
+    gt = read_ply(dataset.metadata["synthetic_uav"]["gt_map_path"])
+    renderer = TorchRenderer()
+    (folder / "images").mkdir(parents=True, exist_ok=True)
+    with torch.no_grad():
+        for view in dataset.database + dataset.queries:
+            image = renderer.render(gt, view.camera, view.cam_from_world.float()).rgb.clamp(0, 1)
+            write_image(folder / "images" / Path(view.name).with_suffix(".png").name, image)
+    cameras, images, points = read_model(Path(dataset.metadata["model_dir"]))
+    for image in images.values():
+        image.name = Path(image.name).with_suffix(".png").name
+    write_model(folder / "sparse" / "0", cameras, images, points, ext=".bin")
+    done.write_text(json.dumps({"source": str(dataset.root), "frames": frames, "gt_gaussians": len(gt)}))
+    return folder
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=60, help="flight frames; a third are held out")
+    parser.add_argument("--iterations", type=int, default=2000)
+    parser.add_argument("--strategy", default="mcmc", choices=("mcmc", "adc", "none"))
+    parser.add_argument("--work", type=Path, default=Path("outputs/bench_fit"))
+    parser.add_argument("--tag", default="", help="suffix of the run folder")
+    parser.add_argument("overrides", nargs="*", help="more lsgsfw fit overrides (fit.sh_degree=1 ...)")
+    args = parser.parse_args()
+
+    capture = build_capture(args.work / f"capture_small_{args.frames}", args.frames)
+    run_dir = args.work / f"run_{args.strategy}_{args.iterations}{args.tag}"
+    command = [sys.executable, "-m", "lsgsfw", "fit", "dataset=colmap", f"dataset.root={capture.absolute()}",
+               f"hydra.run.dir={run_dir.absolute()}", f"fit.iterations={args.iterations}",
+               f"fit.densify.strategy={args.strategy}", "num_threads=1", "progress=false", *args.overrides]
+    start = time.perf_counter()
+    subprocess.run(command, check=True)
+    wall = time.perf_counter() - start
+    summary = json.loads((run_dir / "fit_summary.json").read_text())
+    views = summary["num_database_views"]
+    print(json.dumps({
+        "capture": str(capture), "train_views": views, "held_out": summary["queries"]["count"],
+        "strategy": args.strategy, "overrides": args.overrides, "iterations": summary["iterations"],
+        "gaussians": summary["num_gaussians"], "wall_seconds": round(wall, 1), "train_seconds": summary["train_seconds"], "train_cpu_seconds": summary["train_cpu_seconds"],
+        "held_out_psnr": summary["queries"]["psnr"], "held_out_ssim": summary["queries"]["ssim"],
+        "train_psnr": summary["database"]["psnr"], "densify_counts": summary["densify_counts"],
+    }, indent=1))
+
+
+if __name__ == "__main__":
+    main()
