@@ -54,7 +54,7 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
 
     Query views carry ``metadata["challenging"]``, ``"bad_region_fraction"`` (also as
     ``"degraded_fraction"``, the Gaussian world's key), ``"map_error"`` (mean colour-matched error of
-    the map at the query's pose), ``"map_regions"`` and ``"photometric"`` (the other day).
+    the map at the query's pose), ``"map_psnr_matched"`` (PSNR of the colour-matched render), ``"map_regions"`` and ``"photometric"`` (the other day).
     """
     photo = photo or PhotoWorldParams()
     preset, params = params_from_config(cfg)
@@ -76,13 +76,14 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
             row = errors["queries"][view.name]
             view.metadata.update({
                 "challenging": row["challenging"], "bad_region_fraction": row["bad_region_fraction"], "degraded_fraction": row["bad_region_fraction"],
-                "map_error": row["mean_error"], "map_regions": row["regions"],
+                "map_error": row["mean_error"], "map_psnr_matched": row["psnr_matched"], "map_regions": row["regions"],
             })
     dataset.metadata["synthetic_uav"] = {
         "world": "photo", "preset": preset, "params_hash": meta["params_hash"], "generator_version": meta["generator_version"],
         "photo_world_version": meta["photo_world_version"], "units": meta["units"],
         "num_challenging": None if errors is None else sum(r["challenging"] for r in errors["queries"].values()),
         "map_errors_threshold": None if errors is None else errors["threshold"],
+        "map_psnr_matched": None if errors is None else errors["mean_psnr_matched"],
     }
     dataset.metadata["unit"] = "m"
     return dataset

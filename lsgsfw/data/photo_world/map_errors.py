@@ -25,6 +25,7 @@ import torch
 from ..synthetic_uav.degrade import flag_challenging
 from .materials import SEMANTIC_NAMES
 
+MAP_ERRORS_VERSION = "2"  # bump when the measurement changes: cached results of another version are not reused
 MIN_ALPHA = 0.5  # pixels the map covers less than this are not scored
 REGION_GRID = (6, 8)  # rows x columns of regions
 
@@ -32,11 +33,13 @@ REGION_GRID = (6, 8)  # rows x columns of regions
 @dataclass
 class QueryMapError:
     """``error [H, W]`` per-pixel error (nan: map does not cover it), ``regions [R, C]`` mean error
-    per region (nan: no covered pixel), ``mean`` over covered pixels, ``class_errors`` by semantic class."""
+    per region (nan: no covered pixel), ``mean`` over covered pixels, ``psnr`` (dB) of the
+    colour-matched render over covered pixels, ``class_errors`` by semantic class."""
 
     error: np.ndarray
     regions: np.ndarray
     mean: float
+    psnr: float
     class_errors: dict[str, float]
 
 
@@ -79,7 +82,9 @@ def query_map_error(photo: np.ndarray, render: np.ndarray, alpha: np.ndarray, se
             if sel.any():
                 classes[name] = round(float(error[sel].mean()), 5)
     mean = float(np.nanmean(error)) if valid.any() else float("nan")
-    return QueryMapError(error, region_means(error, grid), mean, classes)
+    mse = float(np.mean((matched - photo)[valid] ** 2)) if valid.any() else float("nan")
+    psnr = 10.0 * np.log10(1.0 / max(mse, 1e-10)) if valid.any() else float("nan")
+    return QueryMapError(error, region_means(error, grid), mean, float(psnr), classes)
 
 
 def challenging_flags(regions: list[np.ndarray], fraction: float, relative_threshold: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -91,7 +96,8 @@ def challenging_flags(regions: list[np.ndarray], fraction: float, relative_thres
 
 
 def map_key(map_path: Path) -> str:
-    """12 hex digits naming a map file's current contents (path, size, modification time)."""
+    """12 hex digits naming a map file's current contents (path, size, modification time); the
+    cached errors are ``map_errors/<map key>-v<MAP_ERRORS_VERSION>.json``."""
     stat = Path(map_path).stat()
     return hashlib.sha256(f"{Path(map_path).resolve()}|{stat.st_size}|{stat.st_mtime_ns}".encode()).hexdigest()[:12]
 
@@ -122,19 +128,20 @@ def measure_map_errors(dataset, fraction: float, relative_threshold: float = 1.5
         semantic = np.round(read_image(semantic_path).numpy()[..., 0] * 255).astype(np.uint8) if semantic_path.is_file() else None
         err = query_map_error(photo, out.rgb.clamp(0, 1).numpy().astype(np.float64), out.alpha.numpy(), semantic)
         regions.append(err.regions)
-        results[view.name] = {"mean_error": round(err.mean, 5), "regions": np.round(err.regions, 5).tolist(), "class_errors": err.class_errors}
+        results[view.name] = {"mean_error": round(err.mean, 5), "psnr_matched": round(err.psnr, 3), "coverage": round(float((out.alpha > MIN_ALPHA).float().mean()), 4), "regions": np.round(err.regions, 5).tolist(), "class_errors": err.class_errors}
         if out_dir is not None:
             write_image(Path(out_dir) / Path(view.name).with_suffix(".png").name, np.nan_to_num(err.error * 4.0, nan=1.0).astype(np.float32))
     flags, shares, threshold = challenging_flags(regions, fraction, relative_threshold)
     for (name, row), flag, share in zip(results.items(), flags, shares):
         row.update({"challenging": bool(flag), "bad_region_fraction": round(float(share), 5)})
-    return {"threshold": threshold, "relative_threshold": relative_threshold, "grid": list(REGION_GRID), "min_alpha": MIN_ALPHA, "queries": results}
+    psnrs = [r["psnr_matched"] for r in results.values() if np.isfinite(r["psnr_matched"])]
+    return {"threshold": threshold, "relative_threshold": relative_threshold, "mean_psnr_matched": round(float(np.mean(psnrs)), 3) if psnrs else None, "grid": list(REGION_GRID), "min_alpha": MIN_ALPHA, "queries": results}
 
 
 def ensure_map_errors(dataset, fraction: float) -> dict[str, Any]:
     """:func:`measure_map_errors` of ``dataset``'s map, cached in ``ROOT/map_errors/<map key>.json``."""
     folder = dataset.root / "map_errors"
-    key = map_key(dataset.map_path)
+    key = f"{map_key(dataset.map_path)}-v{MAP_ERRORS_VERSION}"
     path = folder / f"{key}.json"
     if path.is_file():
         return json.loads(path.read_text())

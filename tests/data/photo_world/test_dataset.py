@@ -115,10 +115,11 @@ class TestChallenging:
         assert 1 <= sum(flags) <= 2  # 30 % of 5 queries, rounded up
         for view in dataset.queries:
             assert 0.0 < view.metadata["map_error"] < 0.5 and 0.0 <= view.metadata["bad_region_fraction"] <= 1.0
+            assert 5.0 < view.metadata["map_psnr_matched"] < 40.0
             assert np.array(view.metadata["map_regions"]).shape == map_errors.REGION_GRID
         scores = [v.metadata["bad_region_fraction"] for v in dataset.queries]
         assert min(s for s, f in zip(scores, flags) if f) >= max(s for s, f in zip(scores, flags) if not f)
-        key = map_errors.map_key(map_path)
+        key = f"{map_errors.map_key(map_path)}-v{map_errors.MAP_ERRORS_VERSION}"
         cached = json.loads((dataset.root / "map_errors" / f"{key}.json").read_text())
         assert {n: r["challenging"] for n, r in cached["queries"].items()} == {v.name: f for v, f in zip(dataset.queries, flags)}
         assert len(list((dataset.root / "map_errors" / key).glob("*.png"))) == 5  # the per-pixel error images
@@ -131,6 +132,8 @@ class TestChallenging:
         err = map_errors.query_map_error(photo, render, np.ones((30, 40)), None, grid=(3, 4))
         assert np.unravel_index(np.nanargmax(err.regions), err.regions.shape) == (0, 3)
         assert np.nanmedian(err.regions) < 0.02 and err.regions[0, 3] > 0.1
+        assert 10.0 < err.psnr < 30.0  # one bad region of twelve
+        assert map_errors.query_map_error(0.8 * render + 0.1, render, np.ones((30, 40)), None).psnr > 60.0
 
     def test_uncovered_regions_count_as_bad(self):
         regions = [np.full((2, 2), 0.05), np.array([[0.05, np.nan], [0.05, 0.05]])]
