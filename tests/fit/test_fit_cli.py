@@ -102,3 +102,20 @@ def test_misspelt_choice_is_one_line(tmp_path, capsys):
     capture = write_colmap_capture(tmp_path / "capture")
     assert fit(capture, tmp_path / "out", "fit.densify.strategy=mcmcc") == 2
     assert "fit.densify.strategy=mcmcc" in error_line(capsys)
+
+
+def test_fits_a_transforms_json_capture_from_random_points(tmp_path, capsys):
+    from lsgsfw.io.images import write_image
+    from lsgsfw.io.transforms_json import write_transforms_json
+
+    from fit_scenes import HELD_OUT_XY, TRAIN_XY, rendered_views
+
+    views = rendered_views(TRAIN_XY + HELD_OUT_XY, "frame")
+    capture = tmp_path / "nerf"
+    for view in views:
+        write_image(capture / view.name, view.image)
+    write_transforms_json(capture / "transforms.json", views)
+    out = tmp_path / "out"
+    assert main(["fit", "dataset=transforms_json", f"dataset.root={capture}", f"hydra.run.dir={out}", *QUICK, "fit.init.num_random=100"]) == 0
+    summary = json.loads((out / "fit_summary.json").read_text())
+    assert summary["init"] == "random" and summary["queries"]["count"] == 3 and (out / "map.ply").is_file()
