@@ -52,9 +52,10 @@ def ensure_photo_world(cache_dir: str | Path, preset: str, params: SyntheticUAVP
 def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset:
     """The photo-world :class:`Dataset` of a ``SyntheticUAVConfig`` with ``world=photo``.
 
-    Query views carry ``metadata["challenging"]``, ``"bad_region_fraction"`` (also as
+    With a map, query views carry ``metadata["challenging"]``, ``"bad_region_fraction"`` (also as
     ``"degraded_fraction"``, the Gaussian world's key), ``"map_error"`` (mean colour-matched error of
-    the map at the query's pose), ``"map_psnr_matched"`` (PSNR of the colour-matched render), ``"map_regions"`` and ``"photometric"`` (the other day).
+    the map at the query's pose) and ``"map_psnr_matched"`` (PSNR of the colour-matched render); the
+    per-region and per-class errors are in the file ``dataset.metadata["synthetic_uav"]["map_errors_path"]``.
     """
     photo = photo or PhotoWorldParams()
     preset, params = params_from_config(cfg)
@@ -65,18 +66,16 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
         root, map_path=map_path, query_every=params.query_every, query_offset=params.query_offset, name="synthetic_uav_photo", map_required=map_path is not None
     )
     meta = json.loads((root / META_FILE).read_text())
-    for view in dataset.queries:
-        info = meta["queries"].get(view.name)
-        if info is None:
-            raise ValueError(f"{root / META_FILE}: no entry for query {view.name!r} (the split does not match the generated one)")
-        view.metadata["photometric"] = info["photometric"]
+    missing = sorted({v.name for v in dataset.queries} - set(meta["queries"]))
+    if missing:
+        raise ValueError(f"{root / META_FILE}: no entry for queries {missing} (the split does not match the generated one)")
     errors = ensure_map_errors(dataset, params.challenging_fraction) if map_path is not None else None
     if errors is not None:
         for view in dataset.queries:
             row = errors["queries"][view.name]
             view.metadata.update({
                 "challenging": row["challenging"], "bad_region_fraction": row["bad_region_fraction"], "degraded_fraction": row["bad_region_fraction"],
-                "map_error": row["mean_error"], "map_psnr_matched": row["psnr_matched"], "map_regions": row["regions"],
+                "map_error": row["mean_error"], "map_psnr_matched": row["psnr_matched"],
             })
     dataset.metadata["synthetic_uav"] = {
         "world": "photo", "preset": preset, "params_hash": meta["params_hash"], "generator_version": meta["generator_version"],
@@ -84,6 +83,8 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
         "num_challenging": None if errors is None else sum(r["challenging"] for r in errors["queries"].values()),
         "map_errors_threshold": None if errors is None else errors["threshold"],
         "map_psnr_matched": None if errors is None else errors["mean_psnr_matched"],
+        "map_errors_path": None if errors is None else errors["path"],  # per-region errors, per-class errors, error images
+        "photo_meta_path": str(root / META_FILE),  # the days, each query's photometry, the scene
     }
     dataset.metadata["unit"] = "m"
     return dataset

@@ -147,6 +147,7 @@ def ensure_map_errors(dataset, fraction: float) -> dict[str, Any]:
         return json.loads(path.read_text())
     errors = measure_map_errors(dataset, fraction, out_dir=folder / key)
     errors["map"] = str(dataset.map_path)
+    errors["path"] = str(path)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(errors, indent=1))
     tmp.replace(path)

@@ -116,11 +116,12 @@ class TestChallenging:
         for view in dataset.queries:
             assert 0.0 < view.metadata["map_error"] < 0.5 and 0.0 <= view.metadata["bad_region_fraction"] <= 1.0
             assert 5.0 < view.metadata["map_psnr_matched"] < 40.0
-            assert np.array(view.metadata["map_regions"]).shape == map_errors.REGION_GRID
         scores = [v.metadata["bad_region_fraction"] for v in dataset.queries]
         assert min(s for s, f in zip(scores, flags) if f) >= max(s for s, f in zip(scores, flags) if not f)
         key = f"{map_errors.map_key(map_path)}-v{map_errors.MAP_ERRORS_VERSION}"
+        assert dataset.metadata["synthetic_uav"]["map_errors_path"] == str(dataset.root / "map_errors" / f"{key}.json")
         cached = json.loads((dataset.root / "map_errors" / f"{key}.json").read_text())
+        assert all(np.array(r["regions"]).shape == map_errors.REGION_GRID for r in cached["queries"].values())
         assert {n: r["challenging"] for n, r in cached["queries"].items()} == {v.name: f for v, f in zip(dataset.queries, flags)}
         assert len(list((dataset.root / "map_errors" / key).glob("*.png"))) == 5  # the per-pixel error images
 
