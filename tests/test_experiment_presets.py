@@ -59,6 +59,7 @@ def test_authors_code_preset_is_the_released_code():
     assert (cfg.retriever.top_k, cfg.retriever.db_augmentation, cfg.retriever.rerank_candidates) == (1, False, 0)
     assert cfg.searcher.name == "authors_reprojection" and cfg.searcher.search_long_side == 1600
     assert cfg.renderer.antialiased is True
+    assert cfg.pipeline.relpose_min_confidence == 0.0  # the relative rotation is always applied
     r = cfg.refiner
     assert r.pose_parameters == "absolute"  # so(3) log + camera centre in scene units, not depth-scaled
     assert (r.iterations, r.lr, r.scheduler_t_max) == (200, 0.0018, 300)  # T_max independent of the iterations

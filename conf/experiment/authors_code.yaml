@@ -17,6 +17,7 @@ searcher:
   search_long_side: 1600  # scripts/run_workflow.py: the search runs at a long side of 1600 px
 pipeline:
   phases: 3
+  relpose_min_confidence: 0.0  # src/models/pose_distance_search.py: Reloc3r's rotation is always applied
 refiner:  # src/models/pose_render_optimizer.py, scripts/run_workflow.py defaults
   iterations: 200
   lr: 0.0018  # learning_rate 1e-3 x 1.8 for both parameter groups
