@@ -25,5 +25,5 @@ class CompiledRendererConfig:
     eps2d: float = 0.3
     antialiased: bool = False
     sh_degree: int = -1
-    tile_size: int = 16
+    tile_size: int = 8
     num_threads: int = 0

@@ -9,6 +9,7 @@ backward to the screen-space Gaussians. Tensors cross to numba as numpy views (C
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numba
@@ -17,6 +18,8 @@ import torch
 
 from . import project_kernels as pk
 from . import raster_kernels as rk
+
+KERNEL_LOCK = threading.Lock()  # the workqueue threading layer must not be entered by two threads at once
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,11 @@ class ProjectPairs(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, means, quats, scales, opacities, sh, poses, view: View):
+        with KERNEL_LOCK:
+            return ProjectPairs._forward(ctx, means, quats, scales, opacities, sh, poses, view)
+
+    @staticmethod
+    def _forward(ctx, means, quats, scales, opacities, sh, poses, view):
         m, q, s, o, c = (_np(t) for t in (means, quats, scales, opacities, sh))
         pose_np = _np(poses).astype(np.float64)
         centres = camera_centres(pose_np)
@@ -112,6 +120,11 @@ class ProjectPairs(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths, *_):
+        with KERNEL_LOCK:
+            return ProjectPairs._backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths)
+
+    @staticmethod
+    def _backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths):
         means, quats, scales, opacities, sh, poses = ctx.saved_tensors
         pair_pose, pair_gauss, degree, centres = ctx.pairs
         view = ctx.view
@@ -168,6 +181,11 @@ class CompositeTiles(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses: int, view: View):
+        with KERNEL_LOCK:
+            return CompositeTiles._forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view)
+
+    @staticmethod
+    def _forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view):
         arrays = [_np(t) for t in (means2d, conics, opac2d, colors, depths)]
         tile_start, listed_pair = bin_pairs(*arrays[:3], arrays[4], _np(extents), _np(pose_index), num_poses, view)
         tiles_x, tiles_y = view.tiles
@@ -181,6 +199,11 @@ class CompositeTiles(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad_out):
+        with KERNEL_LOCK:
+            return CompositeTiles._backward(ctx, grad_out)
+
+    @staticmethod
+    def _backward(ctx, grad_out):
         tile_start, listed_pair, out, walked, view = ctx.state
         saved = ctx.saved_tensors
         arrays = [_np(t) for t in saved]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from . import numba_cache  # noqa: F401  (the cache folder is chosen before numba compiles anything)
+from . import numba_setup  # noqa: F401  (cache folder and threading layer are chosen before numba compiles anything)
 
 import numpy as np
 from numba import njit, prange

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-from . import numba_cache  # noqa: F401  (the cache folder is chosen before numba compiles anything)
+from . import numba_setup  # noqa: F401  (cache folder and threading layer are chosen before numba compiles anything)
 
 import numpy as np
 from numba import njit, prange
@@ -30,8 +30,8 @@ from numba import njit, prange
 ALPHA_MIN = 1.0 / 255.0
 ALPHA_MAX = 0.99
 TRANSMITTANCE_MIN = 1e-4
-LIMIT_SLACK = 1e-6  # the cheap sigma test before exp must never skip a fragment the exact test keeps
-RECORD = 11  # per listed pair: mean x, mean y, conic a, b, c, opacity, sigma limit, colour r, g, b, depth
+SIGMA_CAP = 6.0  # above log(255) (the largest sigma with alpha >= 1/255): the range of _exp_neg
+LIMIT_SLACK = 1e-6  # the ellipse a fragment visits is widened by it: never skips a pixel the exact alpha test keeps
 GRADIENT = 10  # per listed pair: mean x, mean y, conic a, b, c, opacity, colour r, g, b, depth
 
 
@@ -120,115 +120,188 @@ def sort_by_tile(tile_of, pair_of, num_tiles, tile_start, listed_pair):
         cursor[t] += 1
 
 
+@njit(cache=True, inline="always", fastmath={"contract"})
+def _exp_neg(sigma):
+    """``exp(-sigma)`` for ``0 <= sigma <= SIGMA_CAP`` to float64 precision (relative error < 1e-15):
+    ``exp(-sigma / 8)^8``, the inner factor by its Taylor series about ``sigma / 8 = 3/8`` (14 terms).
+    No library call, so the loops over a tile row vectorize (a call to ``exp`` would not)."""
+    x = sigma * 0.125 - 0.375
+    p = -1.1037208656681735e-10
+    p = p * x + 1.4348371253686255e-09
+    p = p * x - 1.7218045504423506e-08
+    p = p * x + 1.8939850054865858e-07
+    p = p * x - 1.8939850054865858e-06
+    p = p * x + 1.7045865049379273e-05
+    p = p * x - 0.00013636692039503418
+    p = p * x + 0.0009545684427652392
+    p = p * x - 0.005727410656591435
+    p = p * x + 0.028637053282957178
+    p = p * x - 0.11454821313182871
+    p = p * x + 0.3436446393954861
+    p = p * x - 0.6872892787909722
+    p = p * x + 0.6872892787909722
+    p = p * p
+    p = p * p
+    return p * p
+
+
 @njit(cache=True, inline="always")
-def _gather_records(start, end, listed_pair, means2d, conics, opac2d, colors, depths):
-    """``[L, RECORD]`` contiguous copy of the tile's pairs, in list order."""
-    rec = np.empty((end - start, RECORD))
-    for k in range(end - start):
-        i = listed_pair[start + k]
-        rec[k, 0], rec[k, 1] = means2d[i, 0], means2d[i, 1]
-        rec[k, 2], rec[k, 3], rec[k, 4] = conics[i, 0], conics[i, 1], conics[i, 2]
-        rec[k, 5] = opac2d[i]
-        rec[k, 6] = math.log(255.0 * opac2d[i]) + LIMIT_SLACK  # sigma above it: alpha < 1/255
-        rec[k, 7], rec[k, 8], rec[k, 9] = colors[i, 0], colors[i, 1], colors[i, 2]
-        rec[k, 10] = depths[i]
-    return rec
+def _ellipse_rows(my, a, b, c, limit, row_lo, row_hi):
+    """Rows ``row0 .. row1`` (within ``[row_lo, row_hi]``) whose pixel centres may meet the ellipse
+    ``sigma <= limit``, which spans ``|dy| <= sqrt(2 a limit / (a c - b^2))``."""
+    half = math.sqrt(max(2.0 * a * limit / (a * c - b * b), 0.0))
+    row0 = max(row_lo, int(math.ceil(max(my - half - 0.5, row_lo - 1.0))))
+    row1 = min(row_hi, int(math.floor(min(my + half - 0.5, row_hi + 1.0))))
+    return row0, row1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _tile_of(t, tiles_x, tiles_y, tile_size, width, height):
+    """(image, first column, first row, last column, last row) of global tile ``t``."""
+    per_image = tiles_x * tiles_y
+    b, local = t // per_image, t % per_image
+    px0, py0 = (local % tiles_x) * tile_size, (local // tiles_x) * tile_size
+    return b, px0, py0, min(px0 + tile_size, width) - 1, min(py0 + tile_size, height) - 1
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"})
 def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, tile_size, tiles_x, tiles_y,
                       width, height, out, walked):
     """``out [B, H, W, 5]`` (float64, zeroed): accumulated colour, depth and alpha; ``walked [B, H, W]``
-    (int32): the fragments each pixel walked before its early stop (all when none)."""
-    per_image = tiles_x * tiles_y
+    (int32, zeroed): the list position at which each pixel stopped early (the list length when it did not).
+
+    Fragment-major within a tile: each listed pair updates the whole tile rows that its
+    ``alpha >= 1/255`` ellipse spans, branch-free (selects instead of ``if``) so that the row loop
+    runs on SIMD lanes; the per-pixel state (transmittance, sums, stop) lives in the tile's arrays,
+    and the per-pixel decisions are those of a per-pixel walk of the list.
+    """
+    pixels = tile_size * tile_size
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
         if end == start:
             continue
-        b, local = t // per_image, t % per_image
-        px0, py0 = (local % tiles_x) * tile_size, (local // tiles_x) * tile_size
-        rec = _gather_records(start, end, listed_pair, means2d, conics, opac2d, colors, depths)
         count = end - start
-        for py in range(py0, min(py0 + tile_size, height)):
-            for px in range(px0, min(px0 + tile_size, width)):
-                cx, cy = px + 0.5, py + 0.5
-                trans = 1.0
-                acc_r = acc_g = acc_b = acc_d = 0.0
-                stop = count
-                for k in range(count):
-                    dx, dy = cx - rec[k, 0], cy - rec[k, 1]
-                    sigma = 0.5 * (rec[k, 2] * dx * dx + rec[k, 4] * dy * dy) + rec[k, 3] * dx * dy
-                    if sigma > rec[k, 6]:
-                        continue
-                    alpha = min(ALPHA_MAX, rec[k, 5] * math.exp(-sigma))
-                    if alpha < ALPHA_MIN:
-                        continue
-                    next_trans = trans * (1.0 - alpha)
-                    if next_trans <= TRANSMITTANCE_MIN:
-                        stop = k
-                        break
-                    w = alpha * trans
-                    acc_r += w * rec[k, 7]
-                    acc_g += w * rec[k, 8]
-                    acc_b += w * rec[k, 9]
-                    acc_d += w * rec[k, 10]
-                    trans = next_trans
+        b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
+        trans = np.ones(pixels)
+        acc_r, acc_g, acc_b, acc_d = np.zeros(pixels), np.zeros(pixels), np.zeros(pixels), np.zeros(pixels)
+        stop = np.full(pixels, -1, np.int64)  # -1: outside the image, never composited
+        for py in range(py0, py1 + 1):
+            for px in range(px0, px1 + 1):
+                stop[(py - py0) * tile_size + (px - px0)] = count  # count: not stopped
+        remaining = (px1 - px0 + 1) * (py1 - py0 + 1)
+        for k in range(count):
+            i = listed_pair[start + k]
+            mx, my, a, bb, c, o = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
+            limit = math.log(255.0 * o) + LIMIT_SLACK  # sigma above it: alpha < 1/255
+            row0, row1 = _ellipse_rows(my, a, bb, c, limit, py0, py1)
+            ha, hc = 0.5 * a, 0.5 * c
+            for py in range(row0, row1 + 1):
+                dy = py + 0.5 - my
+                row_const, row_lin = hc * dy * dy, bb * dy
+                # row views: indices from the range below are known non-negative, so the loop vectorizes
+                lo, hi = (py - py0) * tile_size, (py - py0 + 1) * tile_size
+                r_trans, r_stop = trans[lo:hi], stop[lo:hi]
+                r_acc_r, r_acc_g, r_acc_b, r_acc_d = acc_r[lo:hi], acc_g[lo:hi], acc_b[lo:hi], acc_d[lo:hi]
+                x_first = px0 + 0.5 - mx
+                stopped = 0
+                for j in range(tile_size):
+                    dx = x_first + j
+                    sigma = dx * (ha * dx + row_lin) + row_const
+                    alpha = min(ALPHA_MAX, o * _exp_neg(min(max(sigma, 0.0), SIGMA_CAP)))
+                    live = (r_stop[j] == count) & (sigma <= limit) & (alpha >= ALPHA_MIN)
+                    tr = r_trans[j]
+                    next_trans = tr * (1.0 - alpha)
+                    ends = live & (next_trans <= TRANSMITTANCE_MIN)
+                    use = live & (next_trans > TRANSMITTANCE_MIN)
+                    w = alpha * tr if use else 0.0
+                    r_acc_r[j] += w * col_r
+                    r_acc_g[j] += w * col_g
+                    r_acc_b[j] += w * col_b
+                    r_acc_d[j] += w * depth
+                    r_trans[j] = next_trans if use else tr
+                    r_stop[j] = k if ends else r_stop[j]
+                    stopped += ends
+                remaining -= stopped
+            if remaining == 0:
+                break
+        for py in range(py0, py1 + 1):
+            for px in range(px0, px1 + 1):
+                p = (py - py0) * tile_size + (px - px0)
                 pixel = out[b, py, px]
-                pixel[0], pixel[1], pixel[2], pixel[3], pixel[4] = acc_r, acc_g, acc_b, acc_d, 1.0 - trans
-                walked[b, py, px] = stop
+                pixel[0], pixel[1], pixel[2], pixel[3], pixel[4] = acc_r[p], acc_g[p], acc_b[p], acc_d[p], 1.0 - trans[p]
+                walked[b, py, px] = stop[p]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
 def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, tile_size, tiles_x, tiles_y,
                        width, height, out, walked, grad_out, grad_listed):
-    """``grad_listed [R, GRADIENT]`` (zeroed): the gradient of each listed (tile, pair) entry from
-    ``grad_out [B, H, W, 5]``, the gradient of :func:`composite_forward`'s ``out``."""
-    per_image = tiles_x * tiles_y
+    """``grad_listed [R, GRADIENT]``: the gradient of each listed (tile, pair) entry from
+    ``grad_out [B, H, W, 5]``, the gradient of :func:`composite_forward`'s ``out``; the same
+    branch-free fragment-major walk, each pair's gradient summed over the tile's pixels in registers
+    (``reassoc``: those sums may be vectorized)."""
+    pixels = tile_size * tile_size
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
         if end == start:
             continue
-        b, local = t // per_image, t % per_image
-        px0, py0 = (local % tiles_x) * tile_size, (local // tiles_x) * tile_size
-        rec = _gather_records(start, end, listed_pair, means2d, conics, opac2d, colors, depths)
-        grad = grad_listed[start:end]
-        for py in range(py0, min(py0 + tile_size, height)):
-            for px in range(px0, min(px0 + tile_size, width)):
-                g = grad_out[b, py, px]
-                o = out[b, py, px]
-                cx, cy = px + 0.5, py + 0.5
-                g_r, g_g, g_b, g_d, g_a = g[0], g[1], g[2], g[3], g[4]
-                total = o[0] * g_r + o[1] * g_g + o[2] * g_b + o[3] * g_d + o[4] * g_a
-                trans = 1.0
-                prefix = 0.0
-                for k in range(walked[b, py, px]):
-                    dx, dy = cx - rec[k, 0], cy - rec[k, 1]
-                    sigma = 0.5 * (rec[k, 2] * dx * dx + rec[k, 4] * dy * dy) + rec[k, 3] * dx * dy
-                    if sigma > rec[k, 6]:
-                        continue
-                    falloff = math.exp(-sigma)
-                    raw = rec[k, 5] * falloff
+        b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
+        trans = np.ones(pixels)
+        prefix = np.zeros(pixels)
+        total = np.zeros(pixels)
+        gr, gg, gb, gd, ga = np.zeros(pixels), np.zeros(pixels), np.zeros(pixels), np.zeros(pixels), np.zeros(pixels)
+        stop = np.zeros(pixels, np.int64)  # 0 outside the image: no fragment is composited there
+        last = 0
+        for py in range(py0, py1 + 1):
+            for px in range(px0, px1 + 1):
+                p = (py - py0) * tile_size + (px - px0)
+                g, o = grad_out[b, py, px], out[b, py, px]
+                gr[p], gg[p], gb[p], gd[p], ga[p] = g[0], g[1], g[2], g[3], g[4]
+                total[p] = o[0] * g[0] + o[1] * g[1] + o[2] * g[2] + o[3] * g[3] + o[4] * g[4]
+                stop[p] = walked[b, py, px]
+                last = max(last, stop[p])
+        for k in range(last):
+            i = listed_pair[start + k]
+            mx, my, a, bb, c, o = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
+            limit = math.log(255.0 * o) + LIMIT_SLACK
+            row0, row1 = _ellipse_rows(my, a, bb, c, limit, py0, py1)
+            ha, hc = 0.5 * a, 0.5 * c
+            g_mx = g_my = g_a = g_b = g_c = g_o = g_r = g_g = g_bl = g_d = 0.0
+            for py in range(row0, row1 + 1):
+                dy = py + 0.5 - my
+                row_const, row_lin = hc * dy * dy, bb * dy
+                lo, hi = (py - py0) * tile_size, (py - py0 + 1) * tile_size  # row views, as in the forward
+                r_trans, r_stop, r_prefix, r_total = trans[lo:hi], stop[lo:hi], prefix[lo:hi], total[lo:hi]
+                r_gr, r_gg, r_gb, r_gd, r_ga = gr[lo:hi], gg[lo:hi], gb[lo:hi], gd[lo:hi], ga[lo:hi]
+                x_first = px0 + 0.5 - mx
+                for j in range(tile_size):
+                    dx = x_first + j
+                    sigma = dx * (ha * dx + row_lin) + row_const
+                    falloff = _exp_neg(min(max(sigma, 0.0), SIGMA_CAP))
+                    raw = o * falloff
                     alpha = min(ALPHA_MAX, raw)
-                    if alpha < ALPHA_MIN:
-                        continue
-                    w = alpha * trans
-                    f_dot_g = rec[k, 7] * g_r + rec[k, 8] * g_g + rec[k, 9] * g_b + rec[k, 10] * g_d + g_a
-                    prefix += w * f_dot_g
-                    d_alpha = trans * f_dot_g - (total - prefix) / (1.0 - alpha)
-                    row = grad[k]
-                    row[6] += w * g_r
-                    row[7] += w * g_g
-                    row[8] += w * g_b
-                    row[9] += w * g_d
-                    if raw < ALPHA_MAX:  # at the 0.99 clamp alpha does not depend on the Gaussian
-                        row[5] += d_alpha * falloff
-                        d_sigma = -d_alpha * alpha
-                        a, bb, c = rec[k, 2], rec[k, 3], rec[k, 4]
-                        # d = pixel - mean: d sigma / d mean = -(conic d)
-                        row[0] -= d_sigma * (a * dx + bb * dy)
-                        row[1] -= d_sigma * (bb * dx + c * dy)
-                        row[2] += d_sigma * 0.5 * dx * dx
-                        row[3] += d_sigma * dx * dy
-                        row[4] += d_sigma * 0.5 * dy * dy
-                    trans *= 1.0 - alpha
-
+                    live = (k < r_stop[j]) & (sigma <= limit) & (alpha >= ALPHA_MIN)
+                    tr = r_trans[j]
+                    w = alpha * tr if live else 0.0
+                    f_dot_g = col_r * r_gr[j] + col_g * r_gg[j] + col_b * r_gb[j] + depth * r_gd[j] + r_ga[j]
+                    pre = r_prefix[j] + w * f_dot_g
+                    r_prefix[j] = pre
+                    # dL/dalpha; 0 at the 0.99 clamp, where alpha does not depend on the Gaussian
+                    d_alpha = tr * f_dot_g - (r_total[j] - pre) / (1.0 - alpha) if live & (raw < ALPHA_MAX) else 0.0
+                    g_r += w * r_gr[j]
+                    g_g += w * r_gg[j]
+                    g_bl += w * r_gb[j]
+                    g_d += w * r_gd[j]
+                    g_o += d_alpha * falloff
+                    d_sigma = -d_alpha * alpha
+                    # d = pixel - mean: d sigma / d mean = -(conic d)
+                    g_mx -= d_sigma * (a * dx + bb * dy)
+                    g_my -= d_sigma * (bb * dx + c * dy)
+                    g_a += d_sigma * 0.5 * dx * dx
+                    g_b += d_sigma * dx * dy
+                    g_c += d_sigma * 0.5 * dy * dy
+                    r_trans[j] = tr * (1.0 - alpha) if live else tr
+            row = grad_listed[start + k]
+            row[0], row[1], row[2], row[3], row[4] = g_mx, g_my, g_a, g_b, g_c
+            row[5], row[6], row[7], row[8], row[9] = g_o, g_r, g_g, g_bl, g_d

@@ -7,7 +7,7 @@ allocate nothing.
 
 from __future__ import annotations
 
-from . import numba_cache  # noqa: F401  (the cache folder is chosen before numba compiles anything)
+from . import numba_setup  # noqa: F401  (cache folder and threading layer are chosen before numba compiles anything)
 
 from numba import njit
 

@@ -1,4 +1,4 @@
-"""Where numba keeps the compiled kernels, set before any kernel module is imported.
+"""numba's settings for the kernels, made before any kernel module is imported: cache folder, threading layer.
 
 The kernels are compiled with ``cache=True``: the first call in a fresh environment compiles them
 (tens of seconds), later processes load the machine code from the cache. numba's default cache
@@ -48,4 +48,20 @@ def configure_numba_cache() -> Path | None:
     return folder
 
 
+def configure_threading_layer() -> str:
+    """The threading layer of the parallel loops, unless ``NUMBA_THREADING_LAYER`` chooses one.
+
+    ``workqueue``: numba's own pool. Its OpenMP layer (the default when available) is a second
+    OpenMP runtime beside PyTorch's, and its idle threads spin: with one thread on the 2-core test
+    machine, torch's forward+backward in the same process took about 10x its CPU time. The workqueue
+    pool may not be entered by two Python threads at once: the renderer serialises its kernel calls.
+    """
+    import numba.core.config
+
+    if not os.environ.get("NUMBA_THREADING_LAYER"):
+        numba.core.config.THREADING_LAYER = "workqueue"
+    return numba.core.config.THREADING_LAYER
+
+
 CACHE_DIR = configure_numba_cache()
+THREADING_LAYER = configure_threading_layer()
