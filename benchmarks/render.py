@@ -1,4 +1,4 @@
-"""Benchmark of the ``torch`` renderer: median ms per frame, forward and forward+backward (pose gradient).
+"""Benchmark of a registered renderer: median ms per frame, forward and forward+backward.
 
 Default: a table over image sizes (160x120, 320x240, 640x480) and map sizes (10k, 100k, 1M
 Gaussians) on a procedural aerial scene (a ground slab of Gaussians with 3D clutter, SH degree 3,
@@ -13,8 +13,16 @@ One given view of a given map, ending with one line ``visible=… fwd_ms=… fwd
     python benchmarks/render.py --ply MAP.ply --pose qw qx qy qz tx ty tz --intrinsics fx fy cx cy --size W H [--repeat N]
 
 Forward+backward renders ``cam_from_world = exp(xi) cam_from_world`` and back-propagates an L1 loss
-to the 6-vector ``xi`` only (what the refiner does); Gaussian parameters need no gradient.
+to the 6-vector ``xi`` only (what the refiner does; ``--gradient pose``), or to the Gaussian
+parameters (means, quats, scales, opacities, SH: what a trainer does; ``--gradient gaussians``).
 Peak memory is the peak resident set size above the level before the configuration ran.
+
+The renderer is any registered one, built through the registry from its schema defaults
+(``--renderer NAME``, default ``torch``, ``--renderer-option KEY=VALUE``). ``--compare A B ...``
+times several renderers on the same views in the same run, their runs interleaved (A, B, A, B, ...)
+so that a change in the machine's load hits all of them alike, with each one's speed-up over A:
+
+    python benchmarks/render.py --threads 1 --compare torch compiled --sizes 160x120 320x240 --counts 10000 300000 --no-scaling
 """
 
 from __future__ import annotations
@@ -28,12 +36,16 @@ import sys
 import threading
 import time
 
+import dataclasses
+
 import torch
 
 from lsgsfw.geometry import apply_increment, look_at, pose_from_qvec_tvec
+from lsgsfw.interfaces import Renderer
 from lsgsfw.runtime import configure_process, release_free_memory
 from lsgsfw.types import Camera, GaussianScene
-from lsgsfw_plugins.renderer_torch import TorchRenderer
+
+GAUSSIAN_FIELDS = ("means", "quats", "scales", "opacities", "sh")
 
 FOV_DEG = 60.0
 SIDE = 10.0  # the camera's footprint on the ground, scene units
@@ -101,8 +113,41 @@ class PeakRSS:
         return (self.peak - self.base) / 2**20
 
 
-def time_view(renderer: TorchRenderer, scene: GaussianScene, camera: Camera, pose: torch.Tensor, repeat: int) -> dict:
-    """Median forward and forward+backward ms, visible Gaussians and peak memory of one view."""
+def build_renderer(name: str, options: list[str] = ()) -> Renderer:
+    """The registered renderer ``name`` from its schema defaults and ``KEY=VALUE`` overrides."""
+    from omegaconf import OmegaConf
+
+    from lsgsfw.plugin import UnknownComponentError, get_registry
+
+    registry = get_registry()
+    try:
+        defaults = OmegaConf.structured(registry.default_config("renderer", name))
+    except UnknownComponentError as exc:
+        raise SystemExit(f"benchmarks/render.py: {exc}") from None
+    return registry.create("renderer", OmegaConf.merge(defaults, OmegaConf.from_dotlist(list(options))))
+
+
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}  # cpu: this process's CPU time (one thread: the
+# time it ran, not the time it waited for a core on a shared machine)
+clock = CLOCKS["wall"]
+
+
+def run_times(fns: list, repeat: int) -> list[list[float]]:
+    """Times in ms (``clock``) of each of ``fns``, ``repeat`` runs each after one warm-up (which also
+    pays any compilation), interleaved: A, B, A, B, ..."""
+    for fn in fns:
+        fn()
+    times = [[] for _ in fns]
+    for _ in range(repeat):
+        for fn, out in zip(fns, times):
+            start = clock()
+            fn()
+            out.append(1000 * (clock() - start))
+    return times
+
+
+def view_workload(renderer: Renderer, scene: GaussianScene, camera: Camera, pose: torch.Tensor, gradient: str):
+    """(forward, forward_backward, visible) closures rendering ``pose`` ``[4, 4]``; ``gradient``: pose | gaussians."""
     pose = pose.to(scene.dtype)
     with torch.no_grad():
         first = renderer.render(scene, camera, pose)
@@ -113,28 +158,43 @@ def time_view(renderer: TorchRenderer, scene: GaussianScene, camera: Camera, pos
             renderer.render(scene, camera, pose)
 
     def forward_backward() -> None:
-        xi = torch.zeros(6, dtype=scene.dtype, requires_grad=True)
-        out = renderer.render(scene, camera, apply_increment(xi, pose))
+        if gradient == "pose":
+            xi = torch.zeros(6, dtype=scene.dtype, requires_grad=True)
+            out = renderer.render(scene, camera, apply_increment(xi, pose))
+        else:
+            leaves = {f: getattr(scene, f).detach().requires_grad_(True) for f in GAUSSIAN_FIELDS}
+            out = renderer.render(dataclasses.replace(scene, **leaves), camera, pose)
         (out.rgb - target).abs().mean().backward()
 
-    def median_ms(fn) -> float:
-        fn()  # warm-up
-        times = []
-        for _ in range(repeat):
-            start = time.perf_counter()
-            fn()
-            times.append(1000 * (time.perf_counter() - start))
-        return statistics.median(times)
+    return forward, forward_backward, first.num_visible
 
+
+def time_views(renderers: dict[str, Renderer], scene: GaussianScene, camera: Camera, pose: torch.Tensor, repeat: int,
+               gradient: str = "pose") -> dict[str, dict]:
+    """Per renderer: median forward and forward+backward ms, visible Gaussians and peak memory of one view.
+    The renderers' runs are interleaved (see :func:`run_times`)."""
+    work = {name: view_workload(r, scene, camera, pose, gradient) for name, r in renderers.items()}
     # peak memory from the first runs (later ones reuse the memory the allocator kept), timings
     # without the sampling thread, which would slow them down
-    release_free_memory()  # the kept free memory of earlier configurations would hide this one's peak
-    with PeakRSS() as mem:
-        forward()
-        forward_backward()
-    fwd = median_ms(forward)
-    fwdbwd = median_ms(forward_backward)
-    return {"visible": first.num_visible, "fwd_ms": fwd, "fwdbwd_ms": fwdbwd, "peak_mb": mem.peak_mb}
+    peaks = {}
+    for name, (forward, forward_backward, _) in work.items():
+        release_free_memory()  # the kept free memory of earlier configurations would hide this one's peak
+        with PeakRSS() as mem:
+            forward()
+            forward_backward()
+        peaks[name] = mem.peak_mb
+    fwd = run_times([w[0] for w in work.values()], repeat)
+    fwdbwd = run_times([w[1] for w in work.values()], repeat)
+    return {
+        name: {"visible": w[2], "fwd_ms": statistics.median(f), "fwdbwd_ms": statistics.median(fb), "peak_mb": peaks[name]}
+        for (name, w), f, fb in zip(work.items(), fwd, fwdbwd)
+    }
+
+
+def time_view(renderer: Renderer, scene: GaussianScene, camera: Camera, pose: torch.Tensor, repeat: int,
+              gradient: str = "pose") -> dict:
+    """Median forward and forward+backward ms, visible Gaussians and peak memory of one view."""
+    return time_views({"only": renderer}, scene, camera, pose, repeat, gradient)["only"]
 
 
 def print_machine(argv: list[str]) -> None:
@@ -144,19 +204,51 @@ def print_machine(argv: list[str]) -> None:
     print(f"command: python benchmarks/render.py {' '.join(argv)}")
 
 
+def build_renderers(args) -> dict[str, Renderer]:
+    """``--compare`` names (options ``NAME.KEY=VALUE``) or the one ``--renderer`` (options ``KEY=VALUE``)."""
+    if not args.compare:
+        return {args.renderer: build_renderer(args.renderer, args.renderer_option)}
+    options = {name: [] for name in args.compare}
+    for option in args.renderer_option:
+        name, _, rest = option.partition(".")
+        if name not in options or not rest:
+            raise SystemExit(f"benchmarks/render.py: with --compare, --renderer-option is NAME.KEY=VALUE with NAME in {args.compare}, got {option!r}")
+        options[name].append(rest)
+    return {name: build_renderer(name, options[name]) for name in args.compare}
+
+
+def result_columns(results: dict[str, dict]) -> str:
+    """``fwd  fwd+bwd`` per renderer, then each later renderer's forward+backward speed-up over the first."""
+    cells = [f"{r['fwd_ms']:>9.1f} {r['fwdbwd_ms']:>11.1f}" for r in results.values()]
+    first = next(iter(results.values()))["fwdbwd_ms"]
+    cells += [f"{first / r['fwdbwd_ms']:>8.2f}x" for r in list(results.values())[1:]]
+    return " ".join(cells)
+
+
+def result_header(names: list[str]) -> str:
+    cells = [f"{(name + ' fwd'):>9} {'fwd+bwd ms':>11}" for name in names]
+    cells += [f"{('vs ' + names[0]):>9}" for _ in names[1:]]
+    return " ".join(cells)
+
+
 def run_table(args) -> None:
-    renderer = TorchRenderer()
+    renderers = build_renderers(args)
+    names = list(renderers)
     sizes = [tuple(int(v) for v in s.lower().split("x")) for s in args.sizes]
-    print(f"\nscene: procedural aerial map, SH 3, whole map in view; median of {args.repeat} runs")
-    header = f"{'image':>9} {'gaussians':>10} {'visible':>9} {'fwd ms':>9} {'fwd+bwd ms':>11} {'peak MB':>8}"
+    print(f"\nscene: procedural aerial map, SH 3, whole map in view; renderers {', '.join(names)}; "
+          f"{args.gradient} gradient; median of {args.repeat} runs")
+    header = f"{'image':>9} {'gaussians':>10} {'visible':>9} {result_header(names)} {'peak MB':>8}"
     print(header)
     print("-" * len(header))
     for count in args.counts:
         scene = aerial_scene(count, SIDE)
         for width, height in sizes:
             camera, pose = aerial_view(width, height)
-            r = time_view(renderer, scene, camera, pose, args.repeat if count < 10**6 else max(1, args.repeat // 2))
-            print(f"{width:>4}x{height:<4} {count:>10} {r['visible']:>9} {r['fwd_ms']:>9.1f} {r['fwdbwd_ms']:>11.1f} {r['peak_mb']:>8.0f}", flush=True)
+            repeat = args.repeat if count < 10**6 else max(1, args.repeat // 2)
+            results = time_views(renderers, scene, camera, pose, repeat, args.gradient)
+            first = next(iter(results.values()))
+            peak = max(r["peak_mb"] for r in results.values())
+            print(f"{width:>4}x{height:<4} {count:>10} {first['visible']:>9} {result_columns(results)} {peak:>8.0f}", flush=True)
         del scene
     if args.scaling:
         print("\nmap-size check: same density, the camera sees the same patch (320x240)")
@@ -164,8 +256,9 @@ def run_table(args) -> None:
         for count in (100_000, 1_000_000):
             side = MAP_SIZE_CHECK_SIDE * math.sqrt(count / 100_000)
             scene = aerial_scene(count, side)
-            r = time_view(renderer, scene, camera, pose, args.repeat)
-            print(f"  map {count:>8} Gaussians: visible={r['visible']} fwd_ms={r['fwd_ms']:.1f} fwdbwd_ms={r['fwdbwd_ms']:.1f} peak_mb={r['peak_mb']:.0f}", flush=True)
+            for name, r in time_views(renderers, scene, camera, pose, args.repeat, args.gradient).items():
+                print(f"  map {count:>8} Gaussians, {name}: visible={r['visible']} fwd_ms={r['fwd_ms']:.1f} "
+                      f"fwdbwd_ms={r['fwdbwd_ms']:.1f} peak_mb={r['peak_mb']:.0f}", flush=True)
 
 
 def run_ply(args) -> None:
@@ -176,10 +269,11 @@ def run_ply(args) -> None:
     scene = read_ply(args.ply)
     camera = Camera.from_fxfycxcy(args.size[0], args.size[1], *args.intrinsics)
     pose = pose_from_qvec_tvec(args.pose[:4], args.pose[4:])
-    r = time_view(TorchRenderer(), scene, camera, pose, args.repeat)
+    results = time_views(build_renderers(args), scene, camera, pose, args.repeat, args.gradient)
     print(f"map: {args.ply} ({len(scene)} Gaussians, SH {scene.sh_degree}), {camera.width}x{camera.height}, "
-          f"median of {args.repeat} runs, peak {r['peak_mb']:.0f} MB")
-    print(f"visible={r['visible']} fwd_ms={r['fwd_ms']:.2f} fwdbwd_ms={r['fwdbwd_ms']:.2f}")
+          f"{args.gradient} gradient, median of {args.repeat} runs")
+    for name, r in results.items():
+        print(f"{name}: visible={r['visible']} fwd_ms={r['fwd_ms']:.2f} fwdbwd_ms={r['fwdbwd_ms']:.2f} peak_mb={r['peak_mb']:.0f}")
 
 
 def main(argv: list[str]) -> int:
@@ -191,14 +285,24 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
     parser.add_argument("--allocator", choices=["keep", "default"], default="keep",
                         help="keep: glibc keeps freed memory, as the pipeline does (pipeline.allocator); default: libc defaults")
+    parser.add_argument("--renderer", default="torch", help="registered renderer to time (see `lsgsfw plugins`)")
+    parser.add_argument("--compare", nargs="+", metavar="NAME", help="time these renderers in the same run (speed-ups over the first)")
+    parser.add_argument("--renderer-option", action="append", default=[], metavar="KEY=VALUE",
+                        help="renderer config override (repeatable; NAME.KEY=VALUE with --compare)")
+    parser.add_argument("--gradient", choices=["pose", "gaussians"], default="pose",
+                        help="what forward+backward differentiates: the pose increment (refiner) or the Gaussians (trainer)")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                        help="wall: elapsed time; cpu: the process's CPU time (with --threads 1, robust to other jobs)")
     parser.add_argument("--ply")
     parser.add_argument("--pose", type=float, nargs=7)
     parser.add_argument("--intrinsics", type=float, nargs=4)
     parser.add_argument("--size", type=int, nargs=2)
     args = parser.parse_args(argv)
     configure_process(args.threads, args.allocator)
+    global clock
+    clock = CLOCKS[args.clock]
     print_machine(argv)
-    print(f"allocator: {args.allocator}")
+    print(f"allocator: {args.allocator}, clock: {args.clock}")
     if args.ply:
         run_ply(args)
     else:
