@@ -22,8 +22,11 @@ class InitConfig:
     max_points: int = 50_000  # sparse points beyond this are subsampled
     num_random: int = 20_000  # random points in the database cameras' frusta (no sparse points)
     random_depth: list[float] = field(default_factory=lambda: [0.05, 2.0])  # depth range x scene extent
-    knn: int = 3  # initial scale: mean distance to this many nearest neighbours
-    opacity: float = 0.1  # initial opacity of every Gaussian
+    knn: int = 3  # initial scale: mean distance to this many nearest neighbours ...
+    scale: float = 1.0  # ... times this
+    # initial opacity (gsplat's MCMC setting; Inria's 0.1 left the 320x240 stand-in at 13 dB for the
+    # first 200 iterations: a Gaussian of a survey is in few views, so its opacity rises slowly)
+    opacity: float = 0.5
 
 
 @dataclass
@@ -46,11 +49,12 @@ class DensifyConfig:
 
     strategy: str = choice("mcmc", ("mcmc", "adc", "none"))
     max_gaussians: int = 100_000  # cap on the count (both strategies)
-    start: int = 500  # first iteration that densifies
+    # Inria / gsplat densify from 500 every 100 over 30k iterations; a CPU fit has ~1-2k
+    start: int = 100  # first iteration that densifies
     stop_fraction: float = 0.8  # no densification after this share of the iterations
-    every: int = 100  # iterations between densification steps
+    every: int = 50  # iterations between densification steps
     # mcmc (Kheradmand et al. 2024): relocate dead Gaussians, grow by `growth`, perturb means
-    growth: float = 0.05  # new Gaussians per step, as a share of the current count
+    growth: float = 0.25  # new Gaussians per step, as a share of the current count (gsplat: 0.05 per 100 of 25k)
     dead_opacity: float = 0.005  # below it a Gaussian is dead and relocated
     noise_lr: float = 5e5  # scale of the position noise (times the means' learning rate)
     opacity_reg: float = 0.01  # L1 on the opacities
@@ -67,9 +71,9 @@ class DensifyConfig:
 class FitOptions:
     """The optimisation: iterations, loss, SH ramp, exposure, checkpoints."""
 
-    iterations: int = 3000
+    iterations: int = 1500
     sh_degree: int = choice(3, (0, 1, 2, 3))  # the map's final SH degree
-    sh_degree_every: int = 1000  # one more SH band every this many iterations
+    sh_degree_every: int = 400  # one more SH band every this many iterations
     ssim_weight: float = 0.2  # loss = (1 - w) L1 + w (1 - SSIM)
     exposure: bool = False  # per-database-image affine colour correction (not applied to the map)
     background: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])

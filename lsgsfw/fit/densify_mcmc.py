@@ -80,8 +80,8 @@ class MCMCDensifier:
         return counts
 
     def _sample_sources(self, opacities: torch.Tensor, count: int) -> torch.Tensor:
-        weights = opacities.double().clamp_min(0) + 1e-12
-        return torch.multinomial(weights, count, replacement=True, generator=self.generator)
+        """``count`` indices drawn with replacement, with probability proportional to ``opacities`` (zero: never)."""
+        return torch.multinomial(opacities.double().clamp_min(0), count, replacement=True, generator=self.generator)
 
     def _copies_of(self, sources: torch.Tensor, optimizer: GaussianOptimizer) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Sources' unique indices, and the raw values that each copy (and the source itself) gets."""

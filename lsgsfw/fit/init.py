@@ -77,10 +77,10 @@ def random_frustum_points(views: list[View], count: int, depth_range: tuple[floa
     return PointCloud(xyz.float(), torch.full((count, 3), 0.5))
 
 
-def gaussians_from_points(points: PointCloud, sh_degree: int, knn: int, opacity: float) -> GaussianParameters:
-    """Isotropic Gaussians at ``points`` (scale from the k-NN distance, colour as SH DC)."""
+def gaussians_from_points(points: PointCloud, sh_degree: int, knn: int, opacity: float, scale: float = 1.0) -> GaussianParameters:
+    """Isotropic Gaussians at ``points`` (scale: ``scale`` x the k-NN distance, colour as SH DC)."""
     n = len(points)
-    distance = knn_mean_distance(points.xyz, knn).clamp_min(1e-7)  # [N]
+    distance = scale * knn_mean_distance(points.xyz, knn).clamp_min(1e-7)  # [N]
     num_rest = (sh_degree + 1) ** 2 - 1
     quats = torch.zeros(n, 4)
     quats[:, 0] = 1.0
@@ -115,7 +115,7 @@ def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int
         if not 0 < depth[0] < depth[1]:
             raise ValueError(f"fit.init.random_depth must be 0 < near < far, got {list(cfg.random_depth)}")
         chosen, source = random_frustum_points(views, int(cfg.num_random), depth, scene_extent(views), generator), "random"
-    return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity)), source)
+    return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
 
 
 __all__ = ["Initialisation", "camera_centres", "gaussians_from_points", "initialise", "knn_mean_distance", "random_frustum_points", "scene_extent"]

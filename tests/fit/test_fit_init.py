@@ -61,7 +61,9 @@ class TestInitialise:
         assert torch.allclose(scene.sh[:, 0] * SH_C0 + 0.5, points.rgb, atol=1e-6)
         assert scene.sh.shape == (144, 9, 3) and bool((scene.sh[:, 1:] == 0).all())
         assert torch.allclose(scene.scales[:, 0], knn_mean_distance(points.xyz, 3))
-        assert torch.allclose(scene.opacities, torch.full((144,), 0.1))
+        assert torch.allclose(scene.opacities, torch.full((144,), InitConfig().opacity))
+        halved = initialise(points, views, InitConfig(scale=0.5), 2, torch.Generator().manual_seed(0)).params.scene()
+        assert torch.allclose(halved.scales, 0.5 * scene.scales)
 
     def test_without_points_auto_falls_back_to_random(self, views):
         init = initialise(None, views, InitConfig(num_random=300), 0, torch.Generator().manual_seed(0))
