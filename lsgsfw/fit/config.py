@@ -47,7 +47,9 @@ class LearningRateConfig:
 class DensifyConfig:
     """How the Gaussian count changes (strategy) and its cap."""
 
-    strategy: str = choice("mcmc", ("mcmc", "adc", "none"))
+    # adc: on the 320x240 stand-in (benchmarks/fit.py, 600 iterations, densify from 100 every 50) it
+    # reached 23.8 dB held-out at the 100k cap, mcmc (growth 0.25) 20.2 dB with 30k Gaussians
+    strategy: str = choice("adc", ("adc", "mcmc", "none"))
     max_gaussians: int = 100_000  # cap on the count (both strategies)
     # Inria / gsplat densify from 500 every 100 over 30k iterations; a CPU fit has ~1-2k
     start: int = 100  # first iteration that densifies

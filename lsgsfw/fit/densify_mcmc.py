@@ -7,8 +7,9 @@ adjusted so that the ``n`` overlapping copies render like the original (the pape
 every optimizer step the means get noise shaped by their covariance and gated by low opacity, and
 the loss carries L1 terms on opacities and scales.
 
-It needs nothing from the renderer but the gradients of the loss, which is why it is the default:
-any renderer plugin with Gaussian gradients can fit a map with it.
+It needs nothing from the renderer but the gradients of the loss (no screen-space statistics).
+In a short CPU fit it grows more slowly than adaptive density control, which is the default
+(see ``DensifyConfig.strategy``).
 """
 
 from __future__ import annotations

@@ -95,7 +95,7 @@ def test_nan_stops_with_the_iteration_and_keeps_the_last_good_checkpoint(tmp_pat
 def test_cfg_job_prints_the_fit_config(capsys):
     assert main(["fit", "dataset=colmap", "dataset.root=/nowhere", "--cfg", "job"]) == 0
     out = capsys.readouterr().out
-    assert "map_required: false" in out and "densify:" in out and "strategy: mcmc" in out
+    assert "map_required: false" in out and "densify:" in out and "strategy: adc" in out
 
 
 def test_misspelt_choice_is_one_line(tmp_path, capsys):
