@@ -5,6 +5,7 @@ Layout written by :func:`generate_photo_world`::
     out_dir/
       images/frame_0000.jpg ...      queries (every `query_every`-th frame, "other day") as JPEG, database as PNG
       semantic/frame_0000.png ...    per-pixel class of every frame (materials.SEMANTIC_NAMES), for region analysis
+      reference/frame_0000.png ...   each query's view on the database day without noise (what a perfect map shows)
       sparse/0/{cameras,images,points3D}.bin   PINHOLE camera, true poses, SfM-like sparse points
       photo_meta.json                parameters, versions, the two days, per-query photometry, scene summary
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -127,7 +129,7 @@ def generate_photo_world(params: SyntheticUAVParams, photo: PhotoWorldParams, ou
     Deterministic for ``params.seed``. Takes a few seconds per 320x240 frame on one core.
     """
     out_dir = Path(out_dir)
-    for sub in ("images", "semantic"):
+    for sub in ("images", "semantic", "reference"):
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     camera, poses_t, scene = plan_photo_world(params, photo)
@@ -138,6 +140,7 @@ def generate_photo_world(params: SyntheticUAVParams, photo: PhotoWorldParams, ou
     directions = flight_directions(camera_centres(poses_t))
     frame_seeds = seed_streams(params.seed)[STREAM_SENSOR].spawn(len(poses))
     K = camera.K.numpy()
+    noiseless = replace(photo, read_noise=0.0, shot_noise=0.0)
 
     t = time.perf_counter()
     all_points, all_colours, queries = [], [], {}
@@ -147,7 +150,13 @@ def generate_photo_world(params: SyntheticUAVParams, photo: PhotoWorldParams, ou
         write_image(out_dir / "semantic" / semantic_name, frame.semantic)  # uint8 class ids, grey PNG
         if is_query_frame(i, params):
             write_image(out_dir / "images" / name, frame.image, jpeg_quality=int(day.extra["jpeg_quality"]))
-            queries[name] = {"photometric": day.to_dict(), "semantic": f"semantic/{semantic_name}", "semantic_share": _class_shares(frame.semantic)}
+            # the query's view on the database day, noise-free: what a perfect map would render there
+            reference = render_frame(scene, camera, pose, days[_first_database(params)], noiseless, frame_seeds[i], directions[i])
+            write_image(out_dir / "reference" / semantic_name, reference.image)
+            queries[name] = {
+                "photometric": day.to_dict(), "semantic": f"semantic/{semantic_name}", "reference": f"reference/{semantic_name}",
+                "semantic_share": _class_shares(frame.semantic),
+            }
             continue
         write_image(out_dir / "images" / name, frame.image)
         points, colours = sparse_points(scene, K, pose, frame.image, photo.points_stride_px)
@@ -162,6 +171,10 @@ def generate_photo_world(params: SyntheticUAVParams, photo: PhotoWorldParams, ou
     meta = _metadata(params, photo, preset, camera, names, days, queries, scene, len(points), timings)
     (out_dir / META_FILE).write_text(json.dumps(meta, indent=1))
     return out_dir
+
+
+def _first_database(params: SyntheticUAVParams) -> int:
+    return next(i for i in range(params.query_every) if not is_query_frame(i, params))
 
 
 def _class_shares(semantic: np.ndarray) -> dict[str, float]:

@@ -54,7 +54,8 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
 
     With a map, query views carry ``metadata["challenging"]``, ``"bad_region_fraction"`` (also as
     ``"degraded_fraction"``, the Gaussian world's key), ``"map_error"`` (mean colour-matched error of
-    the map at the query's pose) and ``"map_psnr_matched"`` (PSNR of the colour-matched render); the
+    the map at the query's pose against its database-day reference), ``"map_psnr_matched"`` (PSNR of
+    the colour-matched render there) and ``"map_photo_psnr_matched"`` (the same against the photo); the
     per-region and per-class errors are in the file ``dataset.metadata["synthetic_uav"]["map_errors_path"]``.
     """
     photo = photo or PhotoWorldParams()
@@ -75,7 +76,7 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
             row = errors["queries"][view.name]
             view.metadata.update({
                 "challenging": row["challenging"], "bad_region_fraction": row["bad_region_fraction"], "degraded_fraction": row["bad_region_fraction"],
-                "map_error": row["mean_error"], "map_psnr_matched": row["psnr_matched"],
+                "map_error": row["mean_error"], "map_psnr_matched": row["psnr_matched"], "map_photo_psnr_matched": row["photo_psnr_matched"],
             })
     dataset.metadata["synthetic_uav"] = {
         "world": "photo", "preset": preset, "params_hash": meta["params_hash"], "generator_version": meta["generator_version"],
@@ -83,6 +84,7 @@ def load_photo_world(cfg: Any, photo: PhotoWorldParams | None = None) -> Dataset
         "num_challenging": None if errors is None else sum(r["challenging"] for r in errors["queries"].values()),
         "map_errors_threshold": None if errors is None else errors["threshold"],
         "map_psnr_matched": None if errors is None else errors["mean_psnr_matched"],
+        "map_photo_psnr_matched": None if errors is None else errors["mean_photo_psnr_matched"],
         "map_errors_path": None if errors is None else errors["path"],  # per-region errors, per-class errors, error images
         "photo_meta_path": str(root / META_FILE),  # the days, each query's photometry, the scene
     }

@@ -1,7 +1,9 @@
-"""Where the fitted map fails, measured: the map rendered at each query's true pose against its photo.
+"""Where the fitted map fails, measured: the map rendered at each query's true pose against the
+query's view on the database day (``reference/``: the light the map was fitted in, so the other
+day's shadows and colours are not counted as the map's error; without it, against the photo).
 
-Per query: the render is colour-matched to the photo (per-channel least-squares gain and offset,
-so the other day's exposure and white balance are not counted as map error), the per-pixel error
+Per query: the render is colour-matched to the target (per-channel least-squares gain and offset,
+so exposure and white balance differences are not counted as map error), the per-pixel error
 is the mean absolute difference over the channels, and the image is cut into a grid of regions,
 each scored by its mean error over the pixels the map covers (alpha > 0.5). A region is *bad*
 when its error exceeds ``relative_threshold`` times the median region error of all queries; a
@@ -25,7 +27,7 @@ import torch
 from ..synthetic_uav.degrade import flag_challenging
 from .materials import SEMANTIC_NAMES
 
-MAP_ERRORS_VERSION = "2"  # bump when the measurement changes: cached results of another version are not reused
+MAP_ERRORS_VERSION = "3"  # bump when the measurement changes: cached results of another version are not reused
 MIN_ALPHA = 0.5  # pixels the map covers less than this are not scored
 REGION_GRID = (6, 8)  # rows x columns of regions
 
@@ -111,7 +113,9 @@ def _default_renderer():
 
 @torch.no_grad()
 def measure_map_errors(dataset, fraction: float, relative_threshold: float = 1.5, renderer=None, out_dir: Path | None = None) -> dict[str, Any]:
-    """Per-query map errors of a loaded photo-world ``dataset`` (its map and queries with poses).
+    """Per-query map errors of a loaded photo-world ``dataset`` (its map and queries with poses):
+    against the query's database-day reference where the dataset has one (flags and regions come
+    from it), and against the photo itself (``photo_*`` keys: the domain gap plus the map's errors).
 
     Returns ``{"threshold", "grid", "queries": {name: {...}}}``; with ``out_dir`` the per-pixel
     error images are written there as PNG (error x 4, clipped), one per query.
@@ -123,19 +127,32 @@ def measure_map_errors(dataset, fraction: float, relative_threshold: float = 1.5
     results, regions = {}, []
     for view in dataset.queries:
         out = renderer.render(scene, view.camera, view.cam_from_world.to(scene.dtype))
+        render, alpha = out.rgb.clamp(0, 1).numpy().astype(np.float64), out.alpha.numpy()
+        stem = Path(view.name).with_suffix(".png").name
         photo = view.load_image().numpy().astype(np.float64)
-        semantic_path = dataset.root / "semantic" / Path(view.name).with_suffix(".png").name
+        reference_path = dataset.root / "reference" / stem
+        target = read_image(reference_path).numpy().astype(np.float64) if reference_path.is_file() else photo
+        semantic_path = dataset.root / "semantic" / stem
         semantic = np.round(read_image(semantic_path).numpy()[..., 0] * 255).astype(np.uint8) if semantic_path.is_file() else None
-        err = query_map_error(photo, out.rgb.clamp(0, 1).numpy().astype(np.float64), out.alpha.numpy(), semantic)
+        err = query_map_error(target, render, alpha, semantic)
+        against_photo = query_map_error(photo, render, alpha, None)
         regions.append(err.regions)
-        results[view.name] = {"mean_error": round(err.mean, 5), "psnr_matched": round(err.psnr, 3), "coverage": round(float((out.alpha > MIN_ALPHA).float().mean()), 4), "regions": np.round(err.regions, 5).tolist(), "class_errors": err.class_errors}
+        results[view.name] = {
+            "target": "reference" if reference_path.is_file() else "photo",
+            "mean_error": round(err.mean, 5), "psnr_matched": round(err.psnr, 3),
+            "photo_mean_error": round(against_photo.mean, 5), "photo_psnr_matched": round(against_photo.psnr, 3),
+            "coverage": round(float((alpha > MIN_ALPHA).mean()), 4), "regions": np.round(err.regions, 5).tolist(), "class_errors": err.class_errors,
+        }
         if out_dir is not None:
-            write_image(Path(out_dir) / Path(view.name).with_suffix(".png").name, np.nan_to_num(err.error * 4.0, nan=1.0).astype(np.float32))
+            write_image(Path(out_dir) / stem, np.nan_to_num(err.error * 4.0, nan=1.0).astype(np.float32))
     flags, shares, threshold = challenging_flags(regions, fraction, relative_threshold)
     for (name, row), flag, share in zip(results.items(), flags, shares):
         row.update({"challenging": bool(flag), "bad_region_fraction": round(float(share), 5)})
-    psnrs = [r["psnr_matched"] for r in results.values() if np.isfinite(r["psnr_matched"])]
-    return {"threshold": threshold, "relative_threshold": relative_threshold, "mean_psnr_matched": round(float(np.mean(psnrs)), 3) if psnrs else None, "grid": list(REGION_GRID), "min_alpha": MIN_ALPHA, "queries": results}
+    def mean_of(key: str) -> float | None:
+        values = [r[key] for r in results.values() if np.isfinite(r[key])]
+        return round(float(np.mean(values)), 3) if values else None
+
+    return {"threshold": threshold, "relative_threshold": relative_threshold, "mean_psnr_matched": mean_of("psnr_matched"), "mean_photo_psnr_matched": mean_of("photo_psnr_matched"), "grid": list(REGION_GRID), "min_alpha": MIN_ALPHA, "queries": results}
 
 
 def ensure_map_errors(dataset, fraction: float) -> dict[str, Any]:

@@ -16,7 +16,7 @@ from typing import Any
 from ..synthetic_uav.presets import GENERATOR_VERSION, SyntheticUAVParams
 
 # Bump whenever the rendered photos would change for the same parameters.
-PHOTO_WORLD_VERSION = "1"
+PHOTO_WORLD_VERSION = "2"
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,16 @@ class TestGeneration:
         assert meta["params"]["image_width"] == 40 and set(meta["queries"]) == {v.name for v in dataset.queries}
         assert dataset.root.parent == cache and dataset.root.name.startswith("photo-tiny-")
 
+    def test_each_query_has_its_database_day_reference(self, world):
+        """The query's view in the light the map is fitted in: same pose, other light than the photo."""
+        from lsgsfw.io.images import read_image
+
+        _, dataset, _ = world
+        for view in dataset.queries:
+            reference = read_image(dataset.root / "reference" / view.name.replace(".jpg", ".png"))
+            assert reference.shape == (30, 40, 3)
+            assert (reference - view.load_image()).abs().mean() > 0.02
+
     def test_points_lie_on_the_true_surfaces(self, world):
         """Points3D are hits of the ray caster: re-casting from the camera finds each point again."""
         from lsgsfw.data.photo_world.generate import plan_photo_world
@@ -115,13 +125,14 @@ class TestChallenging:
         assert 1 <= sum(flags) <= 2  # 30 % of 5 queries, rounded up
         for view in dataset.queries:
             assert 0.0 < view.metadata["map_error"] < 0.5 and 0.0 <= view.metadata["bad_region_fraction"] <= 1.0
-            assert 5.0 < view.metadata["map_psnr_matched"] < 40.0
+            assert 5.0 < view.metadata["map_psnr_matched"] < 40.0 and 5.0 < view.metadata["map_photo_psnr_matched"] < 40.0
         scores = [v.metadata["bad_region_fraction"] for v in dataset.queries]
         assert min(s for s, f in zip(scores, flags) if f) >= max(s for s, f in zip(scores, flags) if not f)
         key = f"{map_errors.map_key(map_path)}-v{map_errors.MAP_ERRORS_VERSION}"
         assert dataset.metadata["synthetic_uav"]["map_errors_path"] == str(dataset.root / "map_errors" / f"{key}.json")
         cached = json.loads((dataset.root / "map_errors" / f"{key}.json").read_text())
         assert all(np.array(r["regions"]).shape == map_errors.REGION_GRID for r in cached["queries"].values())
+        assert {r["target"] for r in cached["queries"].values()} == {"reference"}  # flags from the map's own light
         assert {n: r["challenging"] for n, r in cached["queries"].items()} == {v.name: f for v, f in zip(dataset.queries, flags)}
         assert len(list((dataset.root / "map_errors" / key).glob("*.png"))) == 5  # the per-pixel error images
 
