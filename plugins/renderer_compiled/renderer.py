@@ -24,6 +24,8 @@ class CompiledRenderer(Renderer):
     and ``background``. See :class:`CompiledRendererConfig` for the options.
     """
 
+    supported_devices = ("cpu",)  # numba CPU kernels (lsgsfw.devices refuses pipeline.device=cuda with it)
+
     def __init__(self, cfg: Any = None) -> None:
         self.cfg = to_schema(CompiledRendererConfig, cfg)
         if self.cfg.tile_size <= 0 or self.cfg.num_threads < 0:

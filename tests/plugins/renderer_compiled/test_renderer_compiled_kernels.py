@@ -1,0 +1,56 @@
+"""Pieces of the kernels: the exp series, the binning (every touching pair listed, front to back)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from numba import njit
+
+from compiled_test_support import aerial_view
+from lsgsfw_plugins.renderer_compiled import raster_kernels as rk
+from lsgsfw_plugins.renderer_compiled.functions import ProjectPairs, bin_pairs
+from lsgsfw_plugins.renderer_compiled.renderer import CompiledRenderer
+
+
+@njit
+def _exp_neg_many(values):
+    out = np.empty_like(values)
+    for i in range(values.shape[0]):
+        out[i] = rk._exp_neg(values[i])
+    return out
+
+
+def test_exp_series_is_float64_exact_on_its_range():
+    sigma = np.linspace(0.0, rk.SIGMA_CAP, 200_001)
+    relative = np.abs(_exp_neg_many(sigma) / np.exp(-sigma) - 1.0)
+    assert relative.max() < 1e-14
+    assert rk.SIGMA_CAP > math.log(255.0)  # covers every sigma with alpha >= 1/255
+
+
+@pytest.mark.parametrize("tile_size", [4, 8, 16])
+def test_binning_lists_every_touching_pair_front_to_back(tile_size):
+    """Brute force over the pixel centres: a pair whose alpha reaches 1/255 at a pixel of a tile is in
+    that tile's list, and each list is in depth order."""
+    scene, camera, pose = aerial_view(48, 36)
+    view = CompiledRenderer({"tile_size": tile_size}).view(camera)
+    with torch.no_grad():
+        means2d, conics, opac, colors, depths, extents, pose_index, _ = ProjectPairs.apply(
+            scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), pose[None], view
+        )
+    arrays = [t.numpy() for t in (means2d, conics, opac, depths, extents, pose_index)]
+    tile_start, listed = bin_pairs(*arrays[:4], arrays[4], arrays[5], 1, view)
+    tiles_x, _ = view.tiles
+    ys, xs = np.meshgrid(np.arange(camera.height) + 0.5, np.arange(camera.width) + 0.5, indexing="ij")
+    m, c, o = means2d.double().numpy(), conics.double().numpy(), opac.double().numpy()
+    for i in range(len(o)):
+        dx, dy = xs - m[i, 0], ys - m[i, 1]
+        alpha = o[i] * np.exp(-(0.5 * (c[i, 0] * dx * dx + c[i, 2] * dy * dy) + c[i, 1] * dx * dy))
+        rows, cols = np.nonzero(alpha >= 1.0 / 255.0)
+        for tile in set((rows // tile_size * tiles_x + cols // tile_size).tolist()):
+            assert i in listed[tile_start[tile] : tile_start[tile + 1]], (i, tile)
+    d = depths.numpy()
+    for tile in range(len(tile_start) - 1):
+        assert np.all(np.diff(d[listed[tile_start[tile] : tile_start[tile + 1]]]) >= 0)
