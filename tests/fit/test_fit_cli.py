@@ -37,6 +37,7 @@ def error_line(capsys) -> str:
     return lines[0]
 
 
+@pytest.mark.slow  # three / one whole fits through Hydra: 10-20 s of CPU
 def test_fits_a_capture_without_a_map_and_resumes(tmp_path, capsys):
     capture = write_colmap_capture(tmp_path / "capture")
     out = tmp_path / "out"
@@ -55,6 +56,7 @@ def test_fits_a_capture_without_a_map_and_resumes(tmp_path, capsys):
     assert json.loads((out / "fit_summary.json").read_text())["iterations"] == 12
 
 
+@pytest.mark.slow  # three / one whole fits through Hydra: 10-20 s of CPU
 def test_capture_without_points_uses_random_frustum_points(tmp_path, capsys):
     capture = write_colmap_capture(tmp_path / "capture", with_points=False)
     assert fit(capture, tmp_path / "out", "fit.init.num_random=200") == 0
@@ -104,6 +106,7 @@ def test_misspelt_choice_is_one_line(tmp_path, capsys):
     assert "fit.densify.strategy=mcmcc" in error_line(capsys)
 
 
+@pytest.mark.slow  # three / one whole fits through Hydra: 10-20 s of CPU
 def test_fits_a_transforms_json_capture_from_random_points(tmp_path, capsys):
     from lsgsfw.io.images import write_image
     from lsgsfw.io.transforms_json import write_transforms_json

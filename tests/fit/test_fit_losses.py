@@ -21,7 +21,7 @@ class TestSsim:
     def test_is_one_for_equal_images_and_differentiable(self):
         a = torch.rand(24, 32, 3, requires_grad=True)
         value = ssim(a, a.detach())
-        assert abs(float(value) - 1.0) < 1e-5
+        assert abs(float(value.detach()) - 1.0) < 1e-5
         (1 - ssim(a, torch.rand(24, 32, 3))).backward()
         assert a.grad is not None and bool(torch.isfinite(a.grad).all())
 
