@@ -32,8 +32,14 @@ class MapUnavailableError(FileNotFoundError):
 
 
 def fit_settings(iterations: int | None) -> dict[str, Any]:
-    """What the cached fit depends on besides the photos (part of its folder name)."""
-    return {"iterations": iterations, "renderer": FIT_RENDERER}
+    """What the cached fit depends on besides the photos (hashed into its folder name): the fit's
+    options as they resolve now (so changed ``lsgsfw fit`` defaults fit a new map) and the renderer."""
+    if _fit_function() is None:
+        return {"iterations": iterations, "renderer": FIT_RENDERER}
+    from omegaconf import OmegaConf
+
+    cfg = fit_config(Path("."), Path("."), iterations)
+    return {key: OmegaConf.to_container(cfg[key], resolve=True) for key in ("fit", "renderer")} | {"seed": int(cfg.seed)}
 
 
 def fit_dir(root: Path, iterations: int | None) -> Path:
