@@ -117,3 +117,35 @@ class TestADC:
         counts = densifier.densify_and_prune(optimizer, prune_large=False)
         assert counts["cloned"] == 1 and len(optimizer.params) == 5
         assert torch.equal(optimizer.params.means.detach()[4], means[1])
+
+
+def test_adc_screen_gradient_from_3d_matches_the_projected_means_gradient():
+    """The proxy (3D mean gradient x depth / focal, in NDC) against the true gradient of the loss
+    with respect to renderer=torch's projected 2D means, on the tiny grid scene."""
+    from lsgsfw.testing.scenes import ground_grid_scene, nadir_pose, tiny_camera
+    from lsgsfw_plugins.renderer_torch.rasterize import rasterize
+    from lsgsfw_plugins.renderer_torch.renderer import TorchRenderer
+
+    camera, pose = tiny_camera(32, 24), nadir_pose(2.5, 0.1, -0.1).float()
+    truth = ground_grid_scene(size=12, spacing=0.25, seed=3)
+    target = TorchRenderer().render(truth, camera, pose).rgb.detach()
+    params = GaussianParameters.from_scene(ground_grid_scene(size=12, spacing=0.25, seed=5), 0)
+    with torch.no_grad():
+        params.means += 0.03 * torch.randn(params.means.shape, generator=torch.Generator().manual_seed(0))
+    renderer = TorchRenderer()
+    proj = renderer.project(params.scene(), camera, pose[None])
+    proj.means2d.retain_grad()
+    rgb, _, _ = rasterize(proj, 1, camera.width, camera.height, torch.zeros(3), renderer.tile_size_for(proj), 1 << 18)
+    (rgb[0] - target).abs().mean().backward()
+    true_norm = torch.zeros(len(params))
+    ndc = proj.means2d.grad * torch.tensor([camera.width / 2, camera.height / 2])
+    true_norm[proj.gaussian_index] = ndc.norm(dim=-1)
+
+    densifier = AdaptiveDensityControl(DensifyConfig(strategy="adc"), 100, extent=1.0, generator=torch.Generator())
+    densifier.after_backward(params, {"cam_from_world": pose, "camera": camera})
+    proxy = densifier.grad_sum
+    seen = true_norm > 1e-6
+    ratio = proxy[seen] / true_norm[seen]
+    assert int(seen.sum()) > 50
+    assert 0.8 < float(ratio.median()) < 1.25, ratio.median()
+    assert float(torch.corrcoef(torch.stack([proxy[seen], true_norm[seen]]))[0, 1]) > 0.9
