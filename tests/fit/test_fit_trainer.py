@@ -149,3 +149,20 @@ def test_any_renderer_with_gaussian_gradients_fits(tmp_path):
     trainer.train()
     losses = [p.loss for p in trainer.curves]
     assert losses[-1] < 0.8 * losses[0]
+
+
+@pytest.mark.slow  # numba compiles the kernels on first use
+def test_renderer_compiled_fits_like_renderer_torch(tmp_path):
+    """Built through the registry as `renderer=compiled` would be: the same fit, the same map quality."""
+    from lsgsfw.plugin import get_registry
+
+    registry = get_registry()
+    if "compiled" not in registry.names("renderer"):
+        pytest.skip("renderer=compiled is not installed")
+    compiled = registry.create("renderer", registry.default_config("renderer", "compiled"))
+    results = {}
+    for name, renderer in (("torch", TorchRenderer()), ("compiled", compiled)):
+        trainer, dataset = make_trainer(tmp_path, quick_options(iterations=40), renderer=renderer)
+        trainer.train()
+        results[name] = held_out_psnr(trainer, dataset)
+    assert results["compiled"] > 20.0 and abs(results["compiled"] - results["torch"]) < 0.5, results
