@@ -47,8 +47,8 @@ class LearningRateConfig:
 class DensifyConfig:
     """How the Gaussian count changes (strategy) and its cap."""
 
-    # adc: on the 320x240 stand-in (benchmarks/fit.py, 600 iterations, densify from 100 every 50) it
-    # reached 23.8 dB held-out at the 100k cap, mcmc (growth 0.25) 20.2 dB with 30k Gaussians
+    # adc: on the 320x240 stand-in (benchmarks/fit.py, 1000 iterations, one core) 26.4 dB held-out
+    # in 502 s of CPU, mcmc 24.6 dB in 441 s (both at the 100k cap)
     strategy: str = choice("adc", ("adc", "mcmc", "none"))
     max_gaussians: int = 100_000  # cap on the count (both strategies)
     # Inria / gsplat densify from 500 every 100 over 30k iterations; a CPU fit has ~1-2k
@@ -73,7 +73,7 @@ class DensifyConfig:
 class FitOptions:
     """The optimisation: iterations, loss, SH ramp, exposure, checkpoints."""
 
-    iterations: int = 1500
+    iterations: int = 1000  # 8.4 min on one core for 40 views at 320x240 (benchmarks/fit.py)
     sh_degree: int = choice(3, (0, 1, 2, 3))  # the map's final SH degree
     sh_degree_every: int = 400  # one more SH band every this many iterations
     ssim_weight: float = 0.2  # loss = (1 - w) L1 + w (1 - SSIM)
