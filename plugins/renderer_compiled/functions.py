@@ -75,11 +75,24 @@ def camera_centres(poses: np.ndarray) -> np.ndarray:
     return -np.einsum("bij,bi->bj", R, t)
 
 
+def float64_rows(pair_gauss: np.ndarray, gaussians: tuple[np.ndarray, ...]) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """(row of each pair ``[M]``, the Gaussian arrays as float64) for the projection kernels.
+
+    Those kernels are compiled for float64 only (each dtype costs a compile of tens of seconds):
+    float64 maps are passed as they are (rows: ``pair_gauss``); others as the float64 rows of the
+    candidate pairs (rows ``0 .. M-1``), gathered once per render and kept for the backward pass.
+    """
+    if all(g.dtype == np.float64 for g in gaussians):
+        return pair_gauss, gaussians
+    return np.arange(pair_gauss.shape[0]), tuple(g[pair_gauss].astype(np.float64) for g in gaussians)
+
+
 class ProjectPairs(torch.autograd.Function):
     """``(means [N, 3], quats [N, 4], scales [N, 3], opacities [N], sh [N, K, 3], poses [B, 4, 4], view)``
-    -> ``(means2d [M, 2], conics [M, 3], opacities [M], colors [M, 3], depths [M])`` of the ``M``
-    visible pairs, and without gradient ``extents [M, 2]``, ``pose_index [M]``, ``gaussian_index [M]``
-    (pairs ordered by pose, then Gaussian). Uses the SH bands that ``sh`` holds."""
+    -> ``(means2d [M, 2], conics [M, 3], opacities [M], colors [M, 3], depths [M])`` (float64,
+    whatever the map's dtype) of the ``M`` visible pairs, and without gradient ``extents [M, 2]``,
+    ``pose_index [M]``, ``gaussian_index [M]`` (pairs ordered by pose, then Gaussian). Uses the SH
+    bands that ``sh`` holds."""
 
     @staticmethod
     def forward(ctx, means, quats, scales, opacities, sh, poses, view: View):
@@ -95,23 +108,24 @@ class ProjectPairs(torch.autograd.Function):
         keep = np.empty((pose_np.shape[0], m.shape[0]), dtype=np.uint8)
         pk.cull_pairs(m, s, o, pose_np, view.fx, view.fy, view.cx, view.cy, view.width, view.height,
                       view.near, view.far, gain_x, gain_y, slack, keep)
-        pair_pose, pair_gauss = np.nonzero(keep)
+        # contiguous: np.nonzero's are strided views (contiguous only for <= 1 pair), a second specialisation
+        pair_pose, pair_gauss = (np.ascontiguousarray(a) for a in np.nonzero(keep))
+        row_of, gaussians = float64_rows(pair_gauss, (m, q, s, o, c))
         num = pair_pose.shape[0]
-        np_dtype = m.dtype
-        means2d, conics = np.empty((num, 2), np_dtype), np.empty((num, 3), np_dtype)
-        opac2d, depths = np.empty(num, np_dtype), np.empty(num, np_dtype)
-        colors, extents = np.empty((num, 3), np_dtype), np.empty((num, 2), np_dtype)
+        means2d, conics = np.empty((num, 2)), np.empty((num, 3))
+        opac2d, depths = np.empty(num), np.empty(num)
+        colors, extents = np.empty((num, 3)), np.empty((num, 2))
         visible, basis = np.empty(num, np.uint8), np.empty((num, 16))
         degree = {1: 0, 4: 1, 9: 2, 16: 3}[c.shape[1]]
         pk.project_pairs(
-            pair_pose, pair_gauss, m, q, s, o, c, degree, pose_np, centres,
+            pair_pose, row_of, *gaussians, degree, pose_np, centres,
             view.fx, view.fy, view.cx, view.cy, *view.limits, view.width, view.height, view.near, view.far,
             view.eps2d, view.antialiased, means2d, conics, opac2d, depths, colors, extents, visible, basis,
         )
         kept = np.flatnonzero(visible)
-        pair_pose, pair_gauss = pair_pose[kept], pair_gauss[kept]
+        pair_pose, pair_gauss, row_of = pair_pose[kept], pair_gauss[kept], row_of[kept]
         ctx.save_for_backward(means, quats, scales, opacities, sh, poses)
-        ctx.pairs = (pair_pose, pair_gauss, degree, centres)
+        ctx.pairs = (pair_pose, pair_gauss, row_of, gaussians, degree, centres)
         ctx.view = view
         outs = [torch.from_numpy(np.ascontiguousarray(a[kept])) for a in (means2d, conics, opac2d, colors, depths)]
         extras = (torch.from_numpy(extents[kept]), torch.from_numpy(pair_pose), torch.from_numpy(pair_gauss))
@@ -126,7 +140,7 @@ class ProjectPairs(torch.autograd.Function):
     @staticmethod
     def _backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths):
         means, quats, scales, opacities, sh, poses = ctx.saved_tensors
-        pair_pose, pair_gauss, degree, centres = ctx.pairs
+        pair_pose, pair_gauss, row_of, gaussians, degree, centres = ctx.pairs
         view = ctx.view
         num, dtype = pair_pose.shape[0], means.dtype
         grads_in = [
@@ -140,7 +154,7 @@ class ProjectPairs(torch.autograd.Function):
         d_opac, d_sh = np.empty(num), np.empty((num, num_coef, 3))
         d_pose_chunks = np.zeros((chunks, poses.shape[0], 15))
         pk.project_pairs_backward(
-            pair_pose, pair_gauss, *(_np(t) for t in (means, quats, scales, opacities, sh)), degree,
+            pair_pose, row_of, *gaussians, degree,
             _np(poses).astype(np.float64), centres, view.fx, view.fy, *view.limits, view.eps2d, view.antialiased,
             *grads_in, gaussian_grads, chunks, d_means, d_quats, d_scales, d_opac, d_sh, d_pose_chunks,
             np.empty((num, 16)), np.empty((num, 16)),
@@ -176,26 +190,29 @@ def _pose_gradient(d_pose: np.ndarray, poses: np.ndarray) -> torch.Tensor:
 
 class CompositeTiles(torch.autograd.Function):
     """``(means2d [M, 2], conics [M, 3], opacities [M], colors [M, 3], depths [M], extents [M, 2],
-    pose_index [M], num_poses, view)`` -> ``[B, H, W, 5]`` accumulated colour, depth and alpha
-    (``alpha = 1 - T``), in the dtype of ``means2d``."""
+    pose_index [M], num_poses, view, dtype)`` -> ``[B, H, W, 5]`` accumulated colour, depth and
+    alpha (``alpha = 1 - T``) in ``dtype`` (the map's), the compositing kernels specialised for it.
+    Binning runs in float64, the dtype of :class:`ProjectPairs`' outputs."""
 
     @staticmethod
-    def forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses: int, view: View):
+    def forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses: int, view: View,
+                dtype: torch.dtype):
         with KERNEL_LOCK:
-            return CompositeTiles._forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view)
+            return CompositeTiles._forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses,
+                                           view, dtype)
 
     @staticmethod
-    def _forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view):
-        arrays = [_np(t) for t in (means2d, conics, opac2d, colors, depths)]
-        tile_start, listed_pair = bin_pairs(*arrays[:3], arrays[4], _np(extents), _np(pose_index), num_poses, view)
+    def _forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view, dtype):
+        screen = [_np(t) for t in (means2d, conics, opac2d, colors, depths)]
+        tile_start, listed_pair = bin_pairs(*screen[:3], screen[4], _np(extents), _np(pose_index), num_poses, view)
+        arrays = [a.astype(_NUMPY_DTYPE[dtype], copy=False) for a in screen]
         tiles_x, tiles_y = view.tiles
         out = np.zeros((num_poses, view.height, view.width, 5))
         walked = np.zeros((num_poses, view.height, view.width), np.int32)
         rk.composite_forward(tile_start, listed_pair, *arrays, view.tile_size, tiles_x, tiles_y, view.width, view.height,
                              out, walked)
-        ctx.save_for_backward(means2d, conics, opac2d, colors, depths)
-        ctx.state = (tile_start, listed_pair, out, walked, view)
-        return torch.from_numpy(out).to(means2d.dtype)
+        ctx.state = (tile_start, listed_pair, arrays, out, walked, view)
+        return torch.from_numpy(out).to(dtype)
 
     @staticmethod
     def backward(ctx, grad_out):
@@ -204,18 +221,18 @@ class CompositeTiles(torch.autograd.Function):
 
     @staticmethod
     def _backward(ctx, grad_out):
-        tile_start, listed_pair, out, walked, view = ctx.state
-        saved = ctx.saved_tensors
-        arrays = [_np(t) for t in saved]
+        tile_start, listed_pair, arrays, out, walked, view = ctx.state
         tiles_x, tiles_y = view.tiles
         grad_listed = np.zeros((listed_pair.shape[0], rk.GRADIENT))
         rk.composite_backward(tile_start, listed_pair, *arrays, view.tile_size, tiles_x, tiles_y, view.width, view.height,
                               out, walked, grad_out.detach().to(torch.float64).contiguous().numpy(), grad_listed)
-        per_pair = np.zeros((saved[0].shape[0], rk.GRADIENT))
+        per_pair = np.zeros((arrays[0].shape[0], rk.GRADIENT))
         pk.scatter_rows(grad_listed, listed_pair, per_pair)
-        dtype = saved[0].dtype
-        g = torch.from_numpy(per_pair).to(dtype)
-        return g[:, 0:2], g[:, 2:5], g[:, 5], g[:, 6:9], g[:, 9], None, None, None, None
+        g = torch.from_numpy(per_pair)
+        return g[:, 0:2], g[:, 2:5], g[:, 5], g[:, 6:9], g[:, 9], None, None, None, None, None
+
+
+_NUMPY_DTYPE = {torch.float32: np.float32, torch.float64: np.float64}
 
 
 def bin_pairs(means2d, conics, opac2d, depths, extents, pose_index, num_poses: int, view: View):

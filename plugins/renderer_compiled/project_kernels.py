@@ -9,8 +9,9 @@ Per pair (``W, t``: the pose; ``m, q, s, o``: the Gaussian; ``c = -W^T t`` the c
     u = fx x r + cx, v = fy y r + cy  opacity = o [* sqrt(det(A A^T) / det(cov)) if antialiased]
     colour = max(SH(m - c) + 0.5, 0)  depth = z
 
-the same formulas as ``renderer=torch`` (gsplat's conventions). The kernels run in float64
-whatever the storage dtype, one pair per loop iteration; the backward is their chain rule, per
+the same formulas as ``renderer=torch`` (gsplat's conventions). The projection kernels take
+float64 arrays only (the caller converts the candidate pairs of a float32 map: one compile instead
+of two), ``cull_pairs`` the map's own dtype; one pair per loop iteration; the backward is their chain rule, per
 pair, with the pose gradient summed per chunk of pairs (one chunk per loop iteration, so the
 parallel loop has no shared accumulator).
 """

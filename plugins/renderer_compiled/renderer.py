@@ -37,8 +37,10 @@ class CompiledRenderer(Renderer):
 
     def view(self, camera: Camera) -> View:
         cfg = self.cfg
-        return View(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height,
-                    cfg.near, cfg.far, cfg.eps2d, cfg.antialiased, cfg.tile_size)
+        # plain floats and ints: numba compiles the kernels once per argument type
+        return View(float(camera.fx), float(camera.fy), float(camera.cx), float(camera.cy), int(camera.width),
+                    int(camera.height), float(cfg.near), float(cfg.far), float(cfg.eps2d), bool(cfg.antialiased),
+                    int(cfg.tile_size))
 
     def set_threads(self) -> None:
         """Kernel threads: the configured number, else torch's, at most what numba started with."""
@@ -56,6 +58,8 @@ class CompiledRenderer(Renderer):
             raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
         if scene.device.type != "cpu":
             raise ValueError(f"renderer=compiled runs on the CPU only, got a scene on {scene.device} (use renderer=torch)")
+        if scene.dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"renderer=compiled renders float32 or float64 maps, got {scene.dtype}")
         if self.cfg.sh_degree >= 0:
             scene = scene.with_sh_degree(self.cfg.sh_degree)
         self.set_threads()
@@ -68,7 +72,8 @@ class CompiledRenderer(Renderer):
         means2d, conics, opacities, colors, depths, extents, pose_index, _ = ProjectPairs.apply(
             scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), poses, view
         )
-        acc = CompositeTiles.apply(means2d, conics, opacities, colors, depths, extents, pose_index, poses.shape[0], view)
+        acc = CompositeTiles.apply(means2d, conics, opacities, colors, depths, extents, pose_index, poses.shape[0], view,
+                                   scene.dtype)
         alpha = acc[..., 4]
         rgb = acc[..., :3] + (1.0 - alpha)[..., None] * background
         has = alpha > 1e-6
