@@ -7,7 +7,7 @@ points) without a map. Names sorted, every third frame is a held-out query (neve
 The fit runs as the CLI does (``python -m lsgsfw fit dataset=colmap ...``, one torch thread) and
 the script prints wall time, training time, iterations, Gaussian count and held-out PSNR / SSIM.
 
-    nice -n 19 python benchmarks/fit.py [--frames 60] [--iterations 1000] [--strategy adc] [FIT OVERRIDES...]
+    nice -n 19 python benchmarks/fit.py [--frames 60] [--iterations 1200] [--strategy adc] [FIT OVERRIDES...]
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ def build_capture(folder: Path, frames: int) -> Path:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="flight frames; a third are held out")
-    parser.add_argument("--iterations", type=int, default=1000)
+    parser.add_argument("--iterations", type=int, default=1200)
     parser.add_argument("--strategy", default="adc", choices=("adc", "mcmc", "none"))
     parser.add_argument("--work", type=Path, default=Path("outputs/bench_fit"))
     parser.add_argument("--tag", default="", help="suffix of the run folder")

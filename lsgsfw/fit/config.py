@@ -73,7 +73,7 @@ class DensifyConfig:
 class FitOptions:
     """The optimisation: iterations, loss, SH ramp, exposure, checkpoints."""
 
-    iterations: int = 1000  # 8.4 min on one core for 40 views at 320x240 (benchmarks/fit.py)
+    iterations: int = 1200  # 9.9 min on one core for 40 views at 320x240, 27.0 dB held-out (benchmarks/fit.py)
     sh_degree: int = choice(3, (0, 1, 2, 3))  # the map's final SH degree
     sh_degree_every: int = 400  # one more SH band every this many iterations
     ssim_weight: float = 0.2  # loss = (1 - w) L1 + w (1 - SSIM)
