@@ -42,3 +42,21 @@ class Renderer(ABC):
             RenderOutput with ``rgb [..., H, W, 3]``, expected ``depth [..., H, W]`` and
             ``alpha [..., H, W]``, leading dims as in ``cam_from_world``.
         """
+
+
+def batched_render_inputs(
+    cam_from_world: torch.Tensor, background: torch.Tensor | None, dtype: torch.dtype, device: torch.device
+) -> tuple[tuple[int, ...], torch.Tensor, torch.Tensor]:
+    """The inputs of :meth:`Renderer.render` in the form every renderer works on.
+
+    Returns the leading dims of ``cam_from_world`` (to reshape the outputs back), the poses as
+    ``[B, 4, 4]`` and the background as ``[3]`` (black when None), both in ``dtype`` on ``device``.
+    Raises ValueError naming the shape when ``cam_from_world`` is not ``[..., 4, 4]``.
+    """
+    if cam_from_world.shape[-2:] != (4, 4):
+        raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
+    poses = cam_from_world.reshape(-1, 4, 4).to(device=device, dtype=dtype)
+    if background is None:
+        background = torch.zeros(3, dtype=dtype, device=device)
+    background = torch.as_tensor(background).to(device=device, dtype=dtype).reshape(3)
+    return tuple(cam_from_world.shape[:-2]), poses, background

@@ -9,6 +9,7 @@ import torch
 
 from lsgsfw.errors import MissingExtraError
 from lsgsfw.interfaces import Renderer
+from lsgsfw.interfaces.renderer import batched_render_inputs
 from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
@@ -80,17 +81,11 @@ class GsplatRenderer(Renderer):
         cam_from_world: torch.Tensor,
         background: torch.Tensor | None = None,
     ) -> RenderOutput:
-        if cam_from_world.shape[-2:] != (4, 4):
-            raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
         backend = self.backend_for(scene.device)
         dtype = torch.float32 if backend == "cuda" else scene.dtype  # gsplat's kernels are float32 only
+        batch_shape, poses, background = batched_render_inputs(cam_from_world, background, dtype, scene.device)
         if scene.dtype != dtype:
             scene = scene.to(dtype=dtype)
-        batch_shape = cam_from_world.shape[:-2]
-        poses = cam_from_world.reshape(-1, 4, 4).to(device=scene.device, dtype=dtype)
-        if background is None:
-            background = torch.zeros(3, dtype=dtype, device=scene.device)
-        background = torch.as_tensor(background).to(device=scene.device, dtype=dtype).reshape(3)
         arguments = rasterization_arguments(scene, camera, poses, background, self.cfg)
         render_colors, render_alphas, meta = self._rasterize_fn(backend)(**arguments)
         return render_output(render_colors, render_alphas, tuple(batch_shape), visible_count(meta))

@@ -8,6 +8,7 @@ import torch
 
 from lsgsfw.plugin.schema import to_schema
 from lsgsfw.interfaces import Renderer
+from lsgsfw.interfaces.renderer import batched_render_inputs
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
 from .config import TorchRendererConfig
@@ -82,13 +83,7 @@ class TorchRenderer(Renderer):
         cam_from_world: torch.Tensor,
         background: torch.Tensor | None = None,
     ) -> RenderOutput:
-        if cam_from_world.shape[-2:] != (4, 4):
-            raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
-        batch_shape = cam_from_world.shape[:-2]
-        poses = cam_from_world.reshape(-1, 4, 4)
-        if background is None:
-            background = torch.zeros(3, dtype=scene.dtype, device=scene.device)
-        background = torch.as_tensor(background).to(device=scene.device, dtype=scene.dtype).reshape(3)
+        batch_shape, poses, background = batched_render_inputs(cam_from_world, background, scene.dtype, scene.device)
         proj = self.project(scene, camera, poses)
         rgb, depth, alpha = rasterize(
             proj, poses.shape[0], camera.width, camera.height, background, self.tile_size_for(proj), self.cfg.chunk_elements
