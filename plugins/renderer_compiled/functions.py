@@ -205,14 +205,15 @@ class CompositeTiles(torch.autograd.Function):
     def _forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view, dtype):
         screen = [_np(t) for t in (means2d, conics, opac2d, colors, depths)]
         tile_start, listed_pair = bin_pairs(*screen[:3], screen[4], _np(extents), _np(pose_index), num_poses, view)
-        arrays = [a.astype(_NUMPY_DTYPE[dtype], copy=False) for a in screen]
+        real = _NUMPY_DTYPE[dtype]
+        arrays = [a.astype(real, copy=False) for a in screen] + [rk.row_reach(screen[1], screen[2])]
         tiles_x, tiles_y = view.tiles
-        out = np.zeros((num_poses, view.height, view.width, 5))
+        out = np.zeros((num_poses, view.height, view.width, 5), real)
         walked = np.zeros((num_poses, view.height, view.width), np.int32)
         rk.composite_forward(tile_start, listed_pair, *arrays, view.tile_size, tiles_x, tiles_y, view.width, view.height,
-                             out, walked)
+                             real, out, walked)
         ctx.state = (tile_start, listed_pair, arrays, out, walked, view)
-        return torch.from_numpy(out).to(dtype)
+        return torch.from_numpy(out)
 
     @staticmethod
     def backward(ctx, grad_out):
@@ -225,7 +226,7 @@ class CompositeTiles(torch.autograd.Function):
         tiles_x, tiles_y = view.tiles
         grad_listed = np.zeros((listed_pair.shape[0], rk.GRADIENT))
         rk.composite_backward(tile_start, listed_pair, *arrays, view.tile_size, tiles_x, tiles_y, view.width, view.height,
-                              out, walked, grad_out.detach().to(torch.float64).contiguous().numpy(), grad_listed)
+                              out.dtype.type, out, walked, _np(grad_out.to(torch.from_numpy(out).dtype)), grad_listed)
         per_pair = np.zeros((arrays[0].shape[0], rk.GRADIENT))
         pk.scatter_rows(grad_listed, listed_pair, per_pair)
         g = torch.from_numpy(per_pair)

@@ -13,8 +13,7 @@ and records how many fragments it walked. The backward pass walks them again wit
 
     dL/dalpha_k = T_k (f_k . g) - (sum_{j > k} w_j (f_j . g)) / (1 - alpha_k),
 
-the suffix sum being ``out . g`` minus the running prefix (``out`` kept in float64 for that), and
-writes the gradient of each (tile, pair) entry into its own row, so no two threads write the same
+the suffix sum being ``out . g`` minus the running prefix, and writes the gradient of each (tile, pair) entry into its own row, so no two threads write the same
 memory; the rows are summed per pair afterwards.
 """
 
@@ -121,37 +120,56 @@ def sort_by_tile(tile_of, pair_of, num_tiles, tile_start, listed_pair):
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
-def _exp_neg(sigma):
-    """``exp(-sigma)`` for ``0 <= sigma <= SIGMA_CAP`` to float64 precision (relative error < 1e-15):
-    ``exp(-sigma / 8)^8``, the inner factor by its Taylor series about ``sigma / 8 = 3/8`` (14 terms).
-    No library call, so the loops over a tile row vectorize (a call to ``exp`` would not)."""
-    x = sigma * 0.125 - 0.375
-    p = -1.1037208656681735e-10
-    p = p * x + 1.4348371253686255e-09
-    p = p * x - 1.7218045504423506e-08
-    p = p * x + 1.8939850054865858e-07
-    p = p * x - 1.8939850054865858e-06
-    p = p * x + 1.7045865049379273e-05
-    p = p * x - 0.00013636692039503418
-    p = p * x + 0.0009545684427652392
-    p = p * x - 0.005727410656591435
-    p = p * x + 0.028637053282957178
-    p = p * x - 0.11454821313182871
-    p = p * x + 0.3436446393954861
-    p = p * x - 0.6872892787909722
-    p = p * x + 0.6872892787909722
+def _exp_neg(sigma, real):
+    """``exp(-sigma)`` for ``0 <= sigma <= SIGMA_CAP`` in the precision of ``real`` (relative error:
+    float64 < 1e-15; float32 < 2e-6, the three squarings multiplying the rounding by 8):
+    ``exp(-sigma / 8)^8``, the inner factor by its Taylor series about ``sigma / 8 = 3/8`` (14 terms in float64, 9 in float32). No library call, so the loops over
+    a tile's pixels vectorize (a call to ``exp`` would not)."""
+    x = sigma * real(0.125) - real(0.375)
+    if real(1.0) + real(1e-10) == real(1.0):  # float32 (a constant: the compiler drops the other branch)
+        p = real(1.7045865049379273e-05)
+        p = p * x - real(0.00013636692039503418)
+        p = p * x + real(0.0009545684427652392)
+        p = p * x - real(0.005727410656591435)
+        p = p * x + real(0.028637053282957178)
+        p = p * x - real(0.11454821313182871)
+        p = p * x + real(0.3436446393954861)
+        p = p * x - real(0.6872892787909722)
+        p = p * x + real(0.6872892787909722)
+    else:
+        p = real(-1.1037208656681735e-10)
+        p = p * x + real(1.4348371253686255e-09)
+        p = p * x - real(1.7218045504423506e-08)
+        p = p * x + real(1.8939850054865858e-07)
+        p = p * x - real(1.8939850054865858e-06)
+        p = p * x + real(1.7045865049379273e-05)
+        p = p * x - real(0.00013636692039503418)
+        p = p * x + real(0.0009545684427652392)
+        p = p * x - real(0.005727410656591435)
+        p = p * x + real(0.028637053282957178)
+        p = p * x - real(0.11454821313182871)
+        p = p * x + real(0.3436446393954861)
+        p = p * x - real(0.6872892787909722)
+        p = p * x + real(0.6872892787909722)
     p = p * p
     p = p * p
     return p * p
 
 
+def row_reach(conics: np.ndarray, opac2d: np.ndarray) -> np.ndarray:
+    """``[M]`` float64: half the height ``sqrt(2 a limit / (a c - b^2))`` of each pair's ellipse
+    ``sigma <= limit`` (``limit = log(255 o)`` widened by ``LIMIT_SLACK``: alpha >= 1/255 inside)."""
+    a, b, c = conics[:, 0], conics[:, 1], conics[:, 2]
+    limit = np.log(255.0 * opac2d) + LIMIT_SLACK
+    return np.sqrt(np.maximum(2.0 * a * limit / (a * c - b * b), 0.0))
+
+
 @njit(cache=True, inline="always")
-def _ellipse_rows(my, a, b, c, limit, row_lo, row_hi):
+def _ellipse_rows(my, reach, row_lo, row_hi):
     """Rows ``row0 .. row1`` (within ``[row_lo, row_hi]``) whose pixel centres may meet the ellipse
-    ``sigma <= limit``, which spans ``|dy| <= sqrt(2 a limit / (a c - b^2))``."""
-    half = math.sqrt(max(2.0 * a * limit / (a * c - b * b), 0.0))
-    row0 = max(row_lo, int(math.ceil(max(my - half - 0.5, row_lo - 1.0))))
-    row1 = min(row_hi, int(math.floor(min(my + half - 0.5, row_hi + 1.0))))
+    of vertical half-size ``reach`` about ``my``."""
+    row0 = max(row_lo, int(math.ceil(max(my - reach - 0.5, row_lo - 1.0))))
+    row1 = min(row_hi, int(math.floor(min(my + reach - 0.5, row_hi + 1.0))))
     return row0, row1
 
 
@@ -164,144 +182,167 @@ def _tile_of(t, tiles_x, tiles_y, tile_size, width, height):
     return b, px0, py0, min(px0 + tile_size, width) - 1, min(py0 + tile_size, height) - 1
 
 
+@njit(cache=True, inline="always")
+def _pixel_offsets(tile_size, real):
+    """Pixel centres of a tile relative to its corner, row-major: x ``[tile_size^2]``, y ``[tile_size^2]``."""
+    xs, ys = np.empty(tile_size * tile_size, real), np.empty(tile_size * tile_size, real)
+    for p in range(tile_size * tile_size):
+        xs[p] = real(p % tile_size) + real(0.5)
+        ys[p] = real(p // tile_size) + real(0.5)
+    return xs, ys
+
+
+@njit(cache=True, inline="always")
+def _all_stopped(stop, count):
+    """Has every pixel of the tile stopped (no ``stop`` entry equals ``count``)?"""
+    for p in range(stop.shape[0]):
+        if stop[p] == count:
+            return False
+    return True
+
+
 @njit(cache=True, parallel=True, fastmath={"contract"})
-def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, tile_size, tiles_x, tiles_y,
-                      width, height, out, walked):
-    """``out [B, H, W, 5]`` (float64, zeroed): accumulated colour, depth and alpha; ``walked [B, H, W]``
+def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, tile_size, tiles_x,
+                      tiles_y, width, height, real, out, walked):
+    """``out [B, H, W, 5]`` (``real``, zeroed): accumulated colour, depth and alpha; ``walked [B, H, W]``
     (int32, zeroed): the list position at which each pixel stopped early (the list length when it did not).
 
-    Fragment-major within a tile: each listed pair updates the whole tile rows that its
-    ``alpha >= 1/255`` ellipse spans, branch-free (selects instead of ``if``) so that the row loop
-    runs on SIMD lanes; the per-pixel state (transmittance, sums, stop) lives in the tile's arrays,
-    and the per-pixel decisions are those of a per-pixel walk of the list.
+    The screen-space arrays are in ``real`` (float32 or float64), and so is the arithmetic; ``reach
+    [M]`` (float64): see :func:`row_reach`. Fragment-major within a tile: each listed pair updates
+    the tile's pixels in the rows that its ``alpha >= 1/255`` ellipse spans (contiguous in the
+    row-major tile state), branch-free (selects instead of ``if``) so that the loop runs on SIMD
+    lanes; the per-pixel decisions are those of a per-pixel walk of the list.
     """
     pixels = tile_size * tile_size
+    xs, ys = _pixel_offsets(tile_size, real)
+    zero, one, half = real(0.0), real(1.0), real(0.5)
+    alpha_min, alpha_max, t_min, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(TRANSMITTANCE_MIN), real(SIGMA_CAP)
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
         if end == start:
             continue
-        count = end - start
+        count = np.int32(end - start)
         b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
-        trans = np.ones(pixels)
-        acc_r, acc_g, acc_b, acc_d = np.zeros(pixels), np.zeros(pixels), np.zeros(pixels), np.zeros(pixels)
-        stop = np.full(pixels, -1, np.int64)  # -1: outside the image, never composited
+        trans = np.ones(pixels, real)
+        acc_r, acc_g, acc_b, acc_d = np.zeros(pixels, real), np.zeros(pixels, real), np.zeros(pixels, real), np.zeros(pixels, real)
+        stop = np.full(pixels, -1, np.int32)  # -1: outside the image, never composited
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
                 stop[(py - py0) * tile_size + (px - px0)] = count  # count: not stopped
-        remaining = (px1 - px0 + 1) * (py1 - py0 + 1)
         for k in range(count):
+            k32 = np.int32(k)
             i = listed_pair[start + k]
-            mx, my, a, bb, c, o = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            row0, row1 = _ellipse_rows(float(means2d[i, 1]), reach[i], py0, py1)
+            if row1 < row0:
+                continue
+            # unsigned indices: no negative-index wrap-around test, so the loop vectorizes (views would cost
+            # two reference-count updates each per fragment)
+            lo, hi = np.uint64((row0 - py0) * tile_size), np.uint64((row1 - py0 + 1) * tile_size)
+            mx, my = means2d[i, 0] - real(px0), means2d[i, 1] - real(py0)
+            a, bb, c, o = conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            ha, hc = half * a, half * c
             col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
-            limit = math.log(255.0 * o) + LIMIT_SLACK  # sigma above it: alpha < 1/255
-            row0, row1 = _ellipse_rows(my, a, bb, c, limit, py0, py1)
-            ha, hc = 0.5 * a, 0.5 * c
-            for py in range(row0, row1 + 1):
-                dy = py + 0.5 - my
-                row_const, row_lin = hc * dy * dy, bb * dy
-                # row views: indices from the range below are known non-negative, so the loop vectorizes
-                lo, hi = (py - py0) * tile_size, (py - py0 + 1) * tile_size
-                r_trans, r_stop = trans[lo:hi], stop[lo:hi]
-                r_acc_r, r_acc_g, r_acc_b, r_acc_d = acc_r[lo:hi], acc_g[lo:hi], acc_b[lo:hi], acc_d[lo:hi]
-                x_first = px0 + 0.5 - mx
-                stopped = 0
-                for j in range(tile_size):
-                    dx = x_first + j
-                    sigma = dx * (ha * dx + row_lin) + row_const
-                    alpha = min(ALPHA_MAX, o * _exp_neg(min(max(sigma, 0.0), SIGMA_CAP)))
-                    live = (r_stop[j] == count) & (sigma <= limit) & (alpha >= ALPHA_MIN)
-                    tr = r_trans[j]
-                    next_trans = tr * (1.0 - alpha)
-                    ends = live & (next_trans <= TRANSMITTANCE_MIN)
-                    use = live & (next_trans > TRANSMITTANCE_MIN)
-                    w = alpha * tr if use else 0.0
-                    r_acc_r[j] += w * col_r
-                    r_acc_g[j] += w * col_g
-                    r_acc_b[j] += w * col_b
-                    r_acc_d[j] += w * depth
-                    r_trans[j] = next_trans if use else tr
-                    r_stop[j] = k if ends else r_stop[j]
-                    stopped += ends
-                remaining -= stopped
-            if remaining == 0:
+            for j in range(lo, hi):
+                dx, dy = xs[j] - mx, ys[j] - my
+                sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
+                alpha = min(alpha_max, o * _exp_neg(min(max(sigma, zero), cap), real))
+                live = (stop[j] == count) & (alpha >= alpha_min)
+                tr = trans[j]
+                next_trans = tr * (one - alpha)
+                ends = live & (next_trans <= t_min)
+                use = live & (next_trans > t_min)
+                w = alpha * tr if use else zero
+                acc_r[j] += w * col_r
+                acc_g[j] += w * col_g
+                acc_b[j] += w * col_b
+                acc_d[j] += w * depth
+                trans[j] = next_trans if use else tr
+                stop[j] = k32 if ends else stop[j]
+            if k % 16 == 15 and _all_stopped(stop, count):  # checked now and then: a sum in the loop slows it
                 break
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
                 p = (py - py0) * tile_size + (px - px0)
-                pixel = out[b, py, px]
-                pixel[0], pixel[1], pixel[2], pixel[3], pixel[4] = acc_r[p], acc_g[p], acc_b[p], acc_d[p], 1.0 - trans[p]
+                out[b, py, px, 0], out[b, py, px, 1], out[b, py, px, 2] = acc_r[p], acc_g[p], acc_b[p]
+                out[b, py, px, 3], out[b, py, px, 4] = acc_d[p], one - trans[p]
                 walked[b, py, px] = stop[p]
 
 
 @njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
-def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, tile_size, tiles_x, tiles_y,
-                       width, height, out, walked, grad_out, grad_listed):
-    """``grad_listed [R, GRADIENT]``: the gradient of each listed (tile, pair) entry from
-    ``grad_out [B, H, W, 5]``, the gradient of :func:`composite_forward`'s ``out``; the same
-    branch-free fragment-major walk, each pair's gradient summed over the tile's pixels in registers
-    (``reassoc``: those sums may be vectorized)."""
+def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, tile_size, tiles_x,
+                       tiles_y, width, height, real, out, walked, grad_out, grad_listed):
+    """``grad_listed [R, GRADIENT]`` (float64): the gradient of each listed (tile, pair) entry from
+    ``grad_out [B, H, W, 5]`` (``real``), the gradient of :func:`composite_forward`'s ``out``; the
+    same branch-free fragment-major walk, each pair's gradient summed over the tile's pixels in
+    registers (``reassoc``: those sums may be vectorized). The part of ``out . g`` behind a
+    fragment is ``out . g`` less the running sum of the fragments before it."""
     pixels = tile_size * tile_size
+    xs, ys = _pixel_offsets(tile_size, real)
+    zero, one, half = real(0.0), real(1.0), real(0.5)
+    alpha_min, alpha_max, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(SIGMA_CAP)
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
         if end == start:
             continue
         b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
-        trans = np.ones(pixels)
-        prefix = np.zeros(pixels)
-        total = np.zeros(pixels)
-        gr, gg, gb, gd, ga = np.zeros(pixels), np.zeros(pixels), np.zeros(pixels), np.zeros(pixels), np.zeros(pixels)
-        stop = np.zeros(pixels, np.int64)  # 0 outside the image: no fragment is composited there
+        trans = np.ones(pixels, real)
+        behind = np.zeros(pixels, real)
+        gr, gg, gb, gd, ga = (np.zeros(pixels, real), np.zeros(pixels, real), np.zeros(pixels, real),
+                              np.zeros(pixels, real), np.zeros(pixels, real))
+        stop = np.zeros(pixels, np.int32)  # 0 outside the image: no fragment is composited there
         last = 0
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
                 p = (py - py0) * tile_size + (px - px0)
-                g, o = grad_out[b, py, px], out[b, py, px]
-                gr[p], gg[p], gb[p], gd[p], ga[p] = g[0], g[1], g[2], g[3], g[4]
-                total[p] = o[0] * g[0] + o[1] * g[1] + o[2] * g[2] + o[3] * g[3] + o[4] * g[4]
+                g0, g1, g2, g3, g4 = (grad_out[b, py, px, 0], grad_out[b, py, px, 1], grad_out[b, py, px, 2],
+                                      grad_out[b, py, px, 3], grad_out[b, py, px, 4])
+                gr[p], gg[p], gb[p], gd[p], ga[p] = g0, g1, g2, g3, g4
+                behind[p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
+                             + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
                 stop[p] = walked[b, py, px]
                 last = max(last, stop[p])
         for k in range(last):
+            k32 = np.int32(k)
             i = listed_pair[start + k]
-            mx, my, a, bb, c, o = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
-            col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
-            limit = math.log(255.0 * o) + LIMIT_SLACK
-            row0, row1 = _ellipse_rows(my, a, bb, c, limit, py0, py1)
-            ha, hc = 0.5 * a, 0.5 * c
-            g_mx = g_my = g_a = g_b = g_c = g_o = g_r = g_g = g_bl = g_d = 0.0
-            for py in range(row0, row1 + 1):
-                dy = py + 0.5 - my
-                row_const, row_lin = hc * dy * dy, bb * dy
-                lo, hi = (py - py0) * tile_size, (py - py0 + 1) * tile_size  # row views, as in the forward
-                r_trans, r_stop, r_prefix, r_total = trans[lo:hi], stop[lo:hi], prefix[lo:hi], total[lo:hi]
-                r_gr, r_gg, r_gb, r_gd, r_ga = gr[lo:hi], gg[lo:hi], gb[lo:hi], gd[lo:hi], ga[lo:hi]
-                x_first = px0 + 0.5 - mx
-                for j in range(tile_size):
-                    dx = x_first + j
-                    sigma = dx * (ha * dx + row_lin) + row_const
-                    falloff = _exp_neg(min(max(sigma, 0.0), SIGMA_CAP))
-                    raw = o * falloff
-                    alpha = min(ALPHA_MAX, raw)
-                    live = (k < r_stop[j]) & (sigma <= limit) & (alpha >= ALPHA_MIN)
-                    tr = r_trans[j]
-                    w = alpha * tr if live else 0.0
-                    f_dot_g = col_r * r_gr[j] + col_g * r_gg[j] + col_b * r_gb[j] + depth * r_gd[j] + r_ga[j]
-                    pre = r_prefix[j] + w * f_dot_g
-                    r_prefix[j] = pre
-                    # dL/dalpha; 0 at the 0.99 clamp, where alpha does not depend on the Gaussian
-                    d_alpha = tr * f_dot_g - (r_total[j] - pre) / (1.0 - alpha) if live & (raw < ALPHA_MAX) else 0.0
-                    g_r += w * r_gr[j]
-                    g_g += w * r_gg[j]
-                    g_bl += w * r_gb[j]
-                    g_d += w * r_gd[j]
-                    g_o += d_alpha * falloff
-                    d_sigma = -d_alpha * alpha
-                    # d = pixel - mean: d sigma / d mean = -(conic d)
-                    g_mx -= d_sigma * (a * dx + bb * dy)
-                    g_my -= d_sigma * (bb * dx + c * dy)
-                    g_a += d_sigma * 0.5 * dx * dx
-                    g_b += d_sigma * dx * dy
-                    g_c += d_sigma * 0.5 * dy * dy
-                    r_trans[j] = tr * (1.0 - alpha) if live else tr
             row = grad_listed[start + k]
-            row[0], row[1], row[2], row[3], row[4] = g_mx, g_my, g_a, g_b, g_c
-            row[5], row[6], row[7], row[8], row[9] = g_o, g_r, g_g, g_bl, g_d
+            row0, row1 = _ellipse_rows(float(means2d[i, 1]), reach[i], py0, py1)
+            if row1 < row0:
+                continue
+            lo, hi = np.uint64((row0 - py0) * tile_size), np.uint64((row1 - py0 + 1) * tile_size)  # as in the forward
+            mx, my = means2d[i, 0] - real(px0), means2d[i, 1] - real(py0)
+            a, bb, c, o = conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            ha, hc = half * a, half * c
+            col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
+            # sums over the pixels: weights . grads, d/dopacity, d_sigma times dx, dy, dx^2, dx dy, dy^2
+            s_r = s_g = s_b = s_d = s_o = s_x = s_y = s_xx = s_xy = s_yy = zero
+            for j in range(lo, hi):
+                dx, dy = xs[j] - mx, ys[j] - my
+                sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
+                falloff = _exp_neg(min(max(sigma, zero), cap), real)
+                raw = o * falloff
+                alpha = min(alpha_max, raw)
+                live = (k32 < stop[j]) & (alpha >= alpha_min)
+                tr = trans[j]
+                w = alpha * tr if live else zero
+                f_dot_g = col_r * gr[j] + col_g * gg[j] + col_b * gb[j] + depth * gd[j] + ga[j]
+                rest = behind[j] - w * f_dot_g
+                behind[j] = rest
+                keep = one - alpha
+                # dL/dalpha; 0 at the 0.99 clamp, where alpha does not depend on the Gaussian
+                d_alpha = tr * f_dot_g - rest / keep if live & (raw < alpha_max) else zero
+                s_r += w * gr[j]
+                s_g += w * gg[j]
+                s_b += w * gb[j]
+                s_d += w * gd[j]
+                s_o += d_alpha * falloff
+                d_sigma = -d_alpha * alpha
+                s_x += d_sigma * dx
+                s_y += d_sigma * dy
+                s_xx += d_sigma * dx * dx
+                s_xy += d_sigma * dx * dy
+                s_yy += d_sigma * dy * dy
+                trans[j] = tr * keep if live else tr
+            # d = pixel - mean: d sigma / d mean = -(conic d)
+            row[0], row[1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
+            row[2], row[3], row[4] = half * s_xx, s_xy, half * s_yy
+            row[5], row[6], row[7], row[8], row[9] = s_o, s_r, s_g, s_b, s_d

@@ -16,17 +16,20 @@ from lsgsfw_plugins.renderer_compiled.renderer import CompiledRenderer
 
 
 @njit
-def _exp_neg_many(values):
+def _exp_neg_many(values, real):
     out = np.empty_like(values)
     for i in range(values.shape[0]):
-        out[i] = rk._exp_neg(values[i])
+        out[i] = rk._exp_neg(values[i], real)
     return out
 
 
-def test_exp_series_is_float64_exact_on_its_range():
-    sigma = np.linspace(0.0, rk.SIGMA_CAP, 200_001)
-    relative = np.abs(_exp_neg_many(sigma) / np.exp(-sigma) - 1.0)
-    assert relative.max() < 1e-14
+@pytest.mark.parametrize("real, bound", [(np.float64, 1e-14), (np.float32, 2e-6)])
+def test_exp_series_is_exact_on_its_range_in_each_precision(real, bound):
+    sigma = np.linspace(0.0, rk.SIGMA_CAP, 200_001).astype(real)
+    approx = _exp_neg_many(sigma, real)
+    assert approx.dtype == real
+    relative = np.abs(approx.astype(np.float64) / np.exp(-sigma.astype(np.float64)) - 1.0)
+    assert relative.max() < bound
     assert rk.SIGMA_CAP > math.log(255.0)  # covers every sigma with alpha >= 1/255
 
 
