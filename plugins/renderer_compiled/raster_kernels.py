@@ -13,7 +13,8 @@ and records how many fragments it walked. The backward pass walks them again wit
 
     dL/dalpha_k = T_k (f_k . g) - (sum_{j > k} w_j (f_j . g)) / (1 - alpha_k),
 
-the suffix sum being ``out . g`` minus the running prefix, and writes the gradient of each (tile, pair) entry into its own row, so no two threads write the same
+the suffix sum being ``out . g`` minus the running prefix, and writes the gradient of each
+(tile, pair) entry into its own row, so no two threads write the same
 memory; the rows are summed per pair afterwards.
 """
 
