@@ -8,6 +8,7 @@ import numba
 import torch
 
 from lsgsfw.interfaces import Renderer
+from lsgsfw.interfaces.renderer import batched_render_inputs
 from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
@@ -54,8 +55,6 @@ class CompiledRenderer(Renderer):
         cam_from_world: torch.Tensor,
         background: torch.Tensor | None = None,
     ) -> RenderOutput:
-        if cam_from_world.shape[-2:] != (4, 4):
-            raise ValueError(f"cam_from_world must be [4, 4] or [B, 4, 4], got {tuple(cam_from_world.shape)}")
         if scene.device.type != "cpu":
             raise ValueError(f"renderer=compiled runs on the CPU only, got a scene on {scene.device} (use renderer=torch)")
         if scene.dtype not in (torch.float32, torch.float64):
@@ -63,11 +62,7 @@ class CompiledRenderer(Renderer):
         if self.cfg.sh_degree >= 0:
             scene = scene.with_sh_degree(self.cfg.sh_degree)
         self.set_threads()
-        batch_shape = cam_from_world.shape[:-2]
-        poses = cam_from_world.reshape(-1, 4, 4).to(dtype=scene.dtype)
-        if background is None:
-            background = torch.zeros(3, dtype=scene.dtype)
-        background = torch.as_tensor(background).to(dtype=scene.dtype).reshape(3)
+        batch_shape, poses, background = batched_render_inputs(cam_from_world, background, scene.dtype, scene.device)
         view = self.view(camera)
         means2d, conics, opacities, colors, depths, extents, pose_index, _ = ProjectPairs.apply(
             scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), poses, view
