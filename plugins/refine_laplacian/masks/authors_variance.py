@@ -54,11 +54,12 @@ def passing_blocks(rgb: torch.Tensor, blocks: list[Block], threshold: float) -> 
     return kept
 
 
-def block_weights(blocks: list[Block], height: int, width: int, dtype: torch.dtype) -> torch.Tensor:
-    """Weights ``[H, W]`` that average the blocks' mean L1 with equal weight; uniform without blocks."""
+def block_weights(blocks: list[Block], height: int, width: int, like: torch.Tensor) -> torch.Tensor:
+    """Weights ``[H, W]`` (dtype and device of ``like``) that average the blocks' mean L1 with equal
+    weight; uniform without blocks."""
     if not blocks:
-        return torch.full((height, width), 1.0 / (height * width), dtype=dtype)
-    weights = torch.zeros(height, width, dtype=dtype)
+        return torch.full((height, width), 1.0 / (height * width), dtype=like.dtype, device=like.device)
+    weights = torch.zeros(height, width, dtype=like.dtype, device=like.device)
     for top, bottom, left, right in blocks:
         weights[top:bottom, left:right] = 1.0 / (len(blocks) * (bottom - top) * (right - left))
     return weights
@@ -87,9 +88,9 @@ class ReselectedBlocks(PixelWeights):
     """Block weights selected again from each iteration's render; after a drop, the full image
     from the second iteration on (the first keeps the blocks it was scored with)."""
 
-    def __init__(self, first_blocks: list[Block], dropped: bool, grid: int, threshold: float, shape: tuple[int, int], dtype: torch.dtype) -> None:
+    def __init__(self, first_blocks: list[Block], dropped: bool, grid: int, threshold: float, shape: tuple[int, int], like: torch.Tensor) -> None:
         self.height, self.width = shape
-        super().__init__(block_weights(first_blocks, self.height, self.width, dtype))
+        super().__init__(block_weights(first_blocks, self.height, self.width, like))
         self.dropped, self.grid, self.threshold = dropped, grid, threshold
         self.blocks = block_grid(self.height, self.width, grid)
         self.calls = 0
@@ -100,7 +101,7 @@ class ReselectedBlocks(PixelWeights):
             return self.weights  # the first iteration renders the level's start pose again
         if self.dropped:
             return torch.full_like(self.weights, 1.0 / (self.height * self.width))
-        return block_weights(passing_blocks(rgb, self.blocks, self.threshold), self.height, self.width, self.weights.dtype)
+        return block_weights(passing_blocks(rgb, self.blocks, self.threshold), self.height, self.width, self.weights)
 
 
 class AuthorsVarianceMask(PixelMask):
@@ -117,7 +118,7 @@ class AuthorsVarianceMask(PixelMask):
         passed = passing_blocks(rgb, block_grid(height, width, cfg.grid), cfg.threshold)
         ratio = len(passed) / float(cfg.grid * cfg.grid)
         dropped = ratio >= cfg.drop_ratio
-        weights = ReselectedBlocks(passed, dropped, cfg.grid, cfg.threshold, (height, width), rgb.dtype)
+        weights = ReselectedBlocks(passed, dropped, cfg.grid, cfg.threshold, (height, width), rgb)
         info = {"passed_blocks": len(passed), "pass_ratio": ratio, "dropped": dropped,
                 "mask_fraction": float((weights.weights > 0).float().mean())}
         return weights, info

@@ -28,4 +28,4 @@ class FullImageMask(PixelMask):
 
     def select(self, rgb: torch.Tensor, alpha: torch.Tensor) -> tuple[PixelWeights, dict[str, Any]]:
         height, width = alpha.shape
-        return PixelWeights(torch.full((height, width), 1.0 / (height * width), dtype=rgb.dtype)), {"mask_fraction": 1.0}
+        return PixelWeights(torch.full((height, width), 1.0 / (height * width), dtype=rgb.dtype, device=rgb.device)), {"mask_fraction": 1.0}
