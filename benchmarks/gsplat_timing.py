@@ -20,9 +20,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from render import aerial_scene, aerial_view  # noqa: E402 (the views of benchmarks/render.py)
-
-from lsgsfw.geometry import apply_increment  # noqa: E402
+from render import aerial_scene, aerial_view, view_workload  # noqa: E402 (the views and workload of benchmarks/render.py)
 
 
 def median_ms(fn, repeat: int, device: torch.device) -> float:
@@ -41,21 +39,11 @@ def median_ms(fn, repeat: int, device: torch.device) -> float:
 
 
 def time_renderer(renderer, scene, camera, pose: torch.Tensor, repeat: int) -> dict:
-    """Median forward and forward+backward (L1 to a target, gradient to a pose increment) ms."""
-    device = scene.device
-    with torch.no_grad():
-        first = renderer.render(scene, camera, pose)
-    target = (first.rgb * 0.9).detach()
-
-    def forward() -> None:
-        with torch.no_grad():
-            renderer.render(scene, camera, pose)
-
-    def forward_backward() -> None:
-        xi = torch.zeros(6, dtype=torch.float64, requires_grad=True)
-        (renderer.render(scene, camera, apply_increment(xi, pose.double())).rgb - target).abs().mean().backward()
-
-    return {"visible": first.num_visible, "fwd_ms": median_ms(forward, repeat, device), "fwdbwd_ms": median_ms(forward_backward, repeat, device)}
+    """Median forward and forward+backward (L1 to a target, gradient to a pose increment) ms, with
+    the workload of ``benchmarks/render.py``."""
+    forward, forward_backward, visible = view_workload(renderer, scene, camera, pose, "pose")
+    return {"visible": visible, "fwd_ms": median_ms(forward, repeat, scene.device),
+            "fwdbwd_ms": median_ms(forward_backward, repeat, scene.device)}
 
 
 def main(argv: list[str]) -> int:
