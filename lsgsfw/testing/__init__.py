@@ -5,6 +5,6 @@ provide the component through the fixture it names (as Hydra's ``LauncherTestSui
 """
 
 from .mock_renderer import MockRenderer, plane_texture
-from .scenes import front_pose, ground_grid_scene, nadir_pose, random_scene, tiny_camera
+from .scenes import front_pose, ground_grid_scene, nadir_pose, random_scene, random_views, tiny_camera
 
-__all__ = ["MockRenderer", "plane_texture", "front_pose", "ground_grid_scene", "nadir_pose", "random_scene", "tiny_camera"]
+__all__ = ["MockRenderer", "plane_texture", "front_pose", "ground_grid_scene", "nadir_pose", "random_scene", "random_views", "tiny_camera"]

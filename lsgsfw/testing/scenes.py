@@ -50,3 +50,16 @@ def nadir_pose(height: float = 3.0, x: float = 0.0, y: float = 0.0) -> torch.Ten
 def front_pose(distance: float = 4.0) -> torch.Tensor:
     """cam_from_world ``[4, 4]`` of a camera on the -y axis looking at the origin."""
     return look_at(torch.tensor([0.0, -distance, 0.5]), torch.tensor([0.0, 0.0, 0.0]))
+
+
+def random_views(seed: int) -> tuple[GaussianScene, Camera, torch.Tensor]:
+    """A float64 :func:`random_scene` of 120 Gaussians (SH degree ``seed + 1``), a small camera whose
+    size and field of view change with ``seed``, and ``[3, 4, 4]`` poses 2.5 from the origin looking
+    near it: the shared case of the renderers' batched-pose checks."""
+    g = torch.Generator().manual_seed(100 + seed)
+    scene = random_scene(120, sh_degree=seed + 1, seed=seed, dtype=torch.float64)
+    camera = tiny_camera(24 + 7 * seed, 20 + 5 * seed, fov_deg=40 + 15 * seed)
+    centers = torch.randn(3, 3, generator=g, dtype=torch.float64)
+    centers = 2.5 * centers / centers.norm(dim=-1, keepdim=True)
+    poses = torch.stack([look_at(c, 0.2 * torch.randn(3, generator=g, dtype=torch.float64)) for c in centers])
+    return scene, camera, poses

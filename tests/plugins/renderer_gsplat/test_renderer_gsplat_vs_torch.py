@@ -12,8 +12,8 @@ import dataclasses
 import pytest
 import torch
 
-from lsgsfw.geometry import apply_increment, look_at
-from lsgsfw.testing import ground_grid_scene, nadir_pose, random_scene, tiny_camera
+from lsgsfw.geometry import apply_increment
+from lsgsfw.testing import ground_grid_scene, nadir_pose, random_views
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 from lsgsfw_plugins.renderer_torch.reference import reference_render
 from gsplat_test_support import edge_case_camera, edge_case_scene, psnr, requires_gsplat, saturated_edge_case_scene
@@ -68,12 +68,7 @@ def test_sh_degree_option_truncates_bands():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_random_scenes_and_batched_poses_match_renderer_torch(seed):
-    g = torch.Generator().manual_seed(100 + seed)
-    scene = random_scene(120, sh_degree=seed + 1, seed=seed, dtype=torch.float64)
-    camera = tiny_camera(24 + 7 * seed, 20 + 5 * seed, fov_deg=40 + 15 * seed)
-    centers = torch.randn(3, 3, generator=g, dtype=torch.float64)
-    centers = 2.5 * centers / centers.norm(dim=-1, keepdim=True)
-    poses = torch.stack([look_at(c, 0.2 * torch.randn(3, generator=g, dtype=torch.float64)) for c in centers])
+    scene, camera, poses = random_views(seed)
     out = gsplat_renderer().render(scene, camera, poses)
     assert out.rgb.shape == (3, camera.height, camera.width, 3) and out.alpha.max() > 0.5
     assert_same(out, TorchRenderer().render(scene, camera, poses))

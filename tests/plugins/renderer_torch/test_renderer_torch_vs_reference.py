@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from lsgsfw.geometry import look_at
-from lsgsfw.testing import random_scene, tiny_camera
+from lsgsfw.testing import random_scene, random_views, tiny_camera
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 from lsgsfw_plugins.renderer_torch.reference import reference_render
 from renderer_torch_scenes import edge_case_camera, edge_case_scene, saturated_edge_case_scene
@@ -53,12 +53,7 @@ def test_saturated_edge_cases_match_reference(antialiased):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_random_scenes_and_cameras_match_reference(seed):
-    g = torch.Generator().manual_seed(100 + seed)
-    scene = random_scene(120, sh_degree=seed + 1, seed=seed, dtype=torch.float64)
-    camera = tiny_camera(24 + 7 * seed, 20 + 5 * seed, fov_deg=40 + 15 * seed)
-    centers = torch.randn(3, 3, generator=g, dtype=torch.float64)
-    centers = 2.5 * centers / centers.norm(dim=-1, keepdim=True)
-    poses = torch.stack([look_at(c, 0.2 * torch.randn(3, generator=g, dtype=torch.float64)) for c in centers])
+    scene, camera, poses = random_views(seed)
     renderer = TorchRenderer()
     fast = renderer.render(scene, camera, poses)
     ref = reference_for(renderer, scene, camera, poses)
