@@ -11,7 +11,10 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "renderer_torch"))
-from renderer_torch_scenes import edge_case_camera, edge_case_scene, saturated_edge_case_scene  # noqa: E402,F401
+from renderer_torch_scenes import (  # noqa: E402,F401
+    assert_gaussian_gradient_matches_finite_differences, edge_case_camera, edge_case_scene, make_weights,
+    saturated_edge_case_scene, weighted_loss,
+)
 
 from lsgsfw.geometry import apply_increment, look_at  # noqa: E402
 from lsgsfw.testing import random_scene  # noqa: E402
@@ -42,22 +45,6 @@ def assert_same_render(fast, ref, tol: float = 1e-4) -> None:
         assert a.shape == b.shape, key
         err = (a.double() - b.double()).abs().max().item()
         assert err <= tol, f"{key}: max abs error {err}"
-
-
-def make_weights(camera, batch=(), seed=0):
-    """Random weights of rgb, depth and alpha, so that no gradient cancels."""
-    g = torch.Generator().manual_seed(seed)
-    H, W = camera.height, camera.width
-    return (
-        torch.rand(*batch, H, W, 3, generator=g, dtype=torch.float64),
-        0.1 * torch.rand(*batch, H, W, generator=g, dtype=torch.float64),
-        torch.rand(*batch, H, W, generator=g, dtype=torch.float64),
-    )
-
-
-def weighted_loss(out, weights):
-    w_rgb, w_depth, w_alpha = weights
-    return (out.rgb * w_rgb).sum() + (out.depth * w_depth).sum() + (out.alpha * w_alpha).sum()
 
 
 def all_gradients(render, scene, camera, pose, background, weights) -> dict[str, torch.Tensor]:

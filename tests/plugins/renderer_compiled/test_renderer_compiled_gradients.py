@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from compiled_test_support import (
-    aerial_view, all_gradients, assert_close_gradients, edge_case_camera, edge_case_scene, make_weights, saturated_edge_case_scene,
+    aerial_view, all_gradients, assert_close_gradients, assert_gaussian_gradient_matches_finite_differences, edge_case_camera, edge_case_scene, make_weights, saturated_edge_case_scene,
     weighted_loss,
 )
 from lsgsfw.geometry import apply_increment
@@ -70,23 +70,7 @@ def test_pose_gradient_matches_finite_differences(antialiased):
 
 @pytest.mark.parametrize("param", ["means", "quats", "scales", "opacities", "sh"])
 def test_gaussian_gradients_match_finite_differences(param):
-    scene, pose = edge_case_scene(seed=7, sh_degree=3, near_plane=False)
-    camera = edge_case_camera()
-    weights = make_weights(camera, seed=1)
-    renderer = CompiledRenderer()
-    value = getattr(scene, param).clone().requires_grad_(True)
-
-    def loss(v):
-        return weighted_loss(renderer.render(dataclasses.replace(scene, **{param: v}), camera, pose), weights)
-
-    loss(value).backward()
-    g = torch.Generator().manual_seed(11)
-    for _ in range(2):  # directional derivatives along random directions
-        direction = torch.randn(value.shape, generator=g, dtype=torch.float64)
-        with torch.no_grad():
-            numeric = (loss(value + STEP * direction) - loss(value - STEP * direction)) / (2 * STEP)
-        analytic = (value.grad * direction).sum()
-        assert torch.allclose(analytic, numeric, rtol=1e-4, atol=1e-6), (param, analytic, numeric)
+    assert_gaussian_gradient_matches_finite_differences(CompiledRenderer(), param, directions=2)
 
 
 def test_float32_gradients_match_torch_renderer():

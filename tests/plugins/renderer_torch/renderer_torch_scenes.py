@@ -67,3 +67,45 @@ def saturated_edge_case_scene(seed: int = 0, sh_degree: int = 2) -> tuple[Gaussi
 def edge_case_camera() -> Camera:
     """37 x 29 (not a tile multiple), fx != fy, principal point off centre."""
     return Camera.from_fxfycxcy(37, 29, 30.0, 27.0, 17.0, 15.5)
+
+
+
+def make_weights(camera, batch=(), seed=0):
+    """Random weights of rgb ``[*batch, H, W, 3]``, depth and alpha ``[*batch, H, W]``."""
+    g = torch.Generator().manual_seed(seed)
+    H, W = camera.height, camera.width
+    return (
+        torch.rand(*batch, H, W, 3, generator=g, dtype=torch.float64),
+        0.1 * torch.rand(*batch, H, W, generator=g, dtype=torch.float64),
+        torch.rand(*batch, H, W, generator=g, dtype=torch.float64),
+    )
+
+
+def weighted_loss(out, weights):
+    """A scalar that depends on every output (random weights, so no gradient cancels)."""
+    w_rgb, w_depth, w_alpha = weights
+    return (out.rgb * w_rgb).sum() + (out.depth * w_depth).sum() + (out.alpha * w_alpha).sum()
+
+
+FD_STEP = 1e-7  # small: 3DGS is discontinuous where a fragment crosses the 1/255 cut-off
+
+
+def assert_gaussian_gradient_matches_finite_differences(renderer, param: str, directions: int) -> None:
+    """The autograd gradient of :func:`weighted_loss` with respect to the Gaussian field ``param`` of
+    the edge-case scene agrees with central differences along ``directions`` random directions."""
+    scene, pose = edge_case_scene(seed=7, sh_degree=3, near_plane=False)
+    camera = edge_case_camera()
+    weights = make_weights(camera, seed=1)
+    value = getattr(scene, param).clone().requires_grad_(True)
+
+    def loss(v: torch.Tensor) -> torch.Tensor:
+        return weighted_loss(renderer.render(dataclasses.replace(scene, **{param: v}), camera, pose), weights)
+
+    loss(value).backward()
+    g = torch.Generator().manual_seed(11)
+    for _ in range(directions):
+        direction = torch.randn(value.shape, generator=g, dtype=torch.float64)
+        with torch.no_grad():
+            numeric = (loss(value + FD_STEP * direction) - loss(value - FD_STEP * direction)) / (2 * FD_STEP)
+        analytic = (value.grad * direction).sum()
+        assert torch.allclose(analytic, numeric, rtol=1e-4, atol=1e-6), (param, analytic, numeric)

@@ -10,25 +10,12 @@ import torch
 from lsgsfw.geometry import apply_increment
 from lsgsfw_plugins.renderer_torch import TorchRenderer
 from lsgsfw_plugins.renderer_torch.reference import reference_render
-from renderer_torch_scenes import edge_case_camera, edge_case_scene, saturated_edge_case_scene
+from renderer_torch_scenes import (
+    assert_gaussian_gradient_matches_finite_differences, edge_case_camera, edge_case_scene, make_weights,
+    saturated_edge_case_scene, weighted_loss,
+)
 
 STEP = 1e-7  # small: 3DGS is discontinuous where a fragment crosses the 1/255 cut-off
-
-
-def weighted_loss(out, weights):
-    """A scalar that depends on every output (random weights, so no gradient cancels)."""
-    w_rgb, w_depth, w_alpha = weights
-    return (out.rgb * w_rgb).sum() + (out.depth * w_depth).sum() + (out.alpha * w_alpha).sum()
-
-
-def make_weights(camera, batch=(), seed=0):
-    g = torch.Generator().manual_seed(seed)
-    H, W = camera.height, camera.width
-    return (
-        torch.rand(*batch, H, W, 3, generator=g, dtype=torch.float64),
-        0.1 * torch.rand(*batch, H, W, generator=g, dtype=torch.float64),
-        torch.rand(*batch, H, W, generator=g, dtype=torch.float64),
-    )
 
 
 @pytest.fixture(params=[False, True], ids=["classic", "antialiased"])
@@ -77,22 +64,7 @@ def test_batched_pose_gradients_match_finite_differences():
 
 @pytest.mark.parametrize("param", ["means", "quats", "scales", "opacities", "sh"])
 def test_gaussian_parameter_gradients_match_finite_differences(renderer, param):
-    scene, pose = edge_case_scene(seed=7, sh_degree=3, near_plane=False)
-    camera = edge_case_camera()
-    weights = make_weights(camera, seed=1)
-    value = getattr(scene, param).clone().requires_grad_(True)
-
-    def loss(v):
-        return weighted_loss(renderer.render(dataclasses.replace(scene, **{param: v}), camera, pose), weights)
-
-    loss(value).backward()
-    g = torch.Generator().manual_seed(11)
-    for _ in range(3):  # directional derivatives along random directions
-        direction = torch.randn(value.shape, generator=g, dtype=torch.float64)
-        with torch.no_grad():
-            numeric = (loss(value + STEP * direction) - loss(value - STEP * direction)) / (2 * STEP)
-        analytic = (value.grad * direction).sum()
-        assert torch.allclose(analytic, numeric, rtol=1e-4, atol=1e-6), (param, analytic, numeric)
+    assert_gaussian_gradient_matches_finite_differences(renderer, param, directions=3)
 
 
 @pytest.mark.parametrize("saturated", [False, True], ids=["plain", "saturated"])
