@@ -1,9 +1,9 @@
-"""The numba kernels as two ``torch.autograd.Function`` nodes: projection and tile compositing.
+"""The numba kernels as one ``torch.autograd.Function``: map + poses + background -> rgb, depth, alpha.
 
-``ProjectPairs``: map + poses -> per visible (pose, Gaussian) pair the screen-space Gaussian
-(means2d, conic, opacity, colour, depth); backward to the map and the poses.
-``CompositeTiles``: screen-space Gaussians -> accumulated ``[B, H, W, 5]`` (colour, depth, alpha);
-backward to the screen-space Gaussians. Tensors cross to numba as numpy views (CPU, no copy).
+Its steps: :func:`project` (map + poses -> per visible (pose, Gaussian) pair the screen-space
+Gaussian: means2d, conic, opacity, colour, depth), :func:`bin_pairs` (each tile's pairs front to
+back), the compositing kernels (which write the outputs), and backward through them. Tensors cross
+to numba as numpy views (CPU, no copy).
 """
 
 from __future__ import annotations
@@ -87,89 +87,144 @@ def float64_rows(pair_gauss: np.ndarray, gaussians: tuple[np.ndarray, ...]) -> t
     return np.arange(pair_gauss.shape[0]), tuple(g[pair_gauss].astype(np.float64) for g in gaussians)
 
 
-class ProjectPairs(torch.autograd.Function):
-    """``(means [N, 3], quats [N, 4], scales [N, 3], opacities [N], sh [N, K, 3], poses [B, 4, 4], view)``
-    -> ``(means2d [M, 2], conics [M, 3], opacities [M], colors [M, 3], depths [M])`` (float64,
-    whatever the map's dtype) of the ``M`` visible pairs, and without gradient ``extents [M, 2]``,
-    ``pose_index [M]``, ``gaussian_index [M]`` (pairs ordered by pose, then Gaussian). Uses the SH
-    bands that ``sh`` holds."""
+@dataclass
+class Projection:
+    """The visible (pose, Gaussian) pairs ``[M]`` of a render, ordered by pose, then Gaussian.
+
+    Screen space (float64): ``means2d [M, 2]``, ``conics [M, 3]``, ``opacities [M]``, ``colors [M, 3]``,
+    ``depths [M]``, ``extents [M, 2]`` (half sizes of the alpha >= 1/255 box). ``pose_index``,
+    ``gaussian_index [M]``: the pair's pose and Gaussian; ``rows [M]`` its row in ``gaussians`` (the
+    map's arrays in float64, see :func:`float64_rows`), ``degree`` the SH degree, ``centres [B, 3]``
+    the camera centres: what the backward pass needs.
+    """
+
+    means2d: np.ndarray
+    conics: np.ndarray
+    opacities: np.ndarray
+    colors: np.ndarray
+    depths: np.ndarray
+    extents: np.ndarray
+    pose_index: np.ndarray
+    gaussian_index: np.ndarray
+    rows: np.ndarray
+    gaussians: tuple[np.ndarray, ...]
+    degree: int
+    centres: np.ndarray
+
+
+def project(m, q, s, o, c, poses: np.ndarray, view: View) -> Projection:
+    """Cull and project the map (numpy ``means [N, 3]``, ``quats [N, 4]``, ``scales [N, 3]``,
+    ``opacities [N]``, ``sh [N, K, 3]``, one dtype) for ``poses [B, 4, 4]`` (float64)."""
+    centres = camera_centres(poses)
+    gain_x, gain_y, slack = view.screen_reach_bounds()
+    keep = np.empty((poses.shape[0], m.shape[0]), dtype=np.uint8)
+    pk.cull_pairs(m, s, o, poses, view.fx, view.fy, view.cx, view.cy, view.width, view.height,
+                  view.near, view.far, gain_x, gain_y, slack, keep)
+    # contiguous: np.nonzero's are strided views (contiguous only for <= 1 pair), a second specialisation
+    pair_pose, pair_gauss = (np.ascontiguousarray(a) for a in np.nonzero(keep))
+    row_of, gaussians = float64_rows(pair_gauss, (m, q, s, o, c))
+    num = pair_pose.shape[0]
+    means2d, conics = np.empty((num, 2)), np.empty((num, 3))
+    opac2d, depths = np.empty(num), np.empty(num)
+    colors, extents = np.empty((num, 3)), np.empty((num, 2))
+    visible, basis = np.empty(num, np.uint8), np.empty((num, 16))
+    degree = {1: 0, 4: 1, 9: 2, 16: 3}[c.shape[1]]
+    pk.project_pairs(
+        pair_pose, row_of, *gaussians, degree, poses, centres,
+        view.fx, view.fy, view.cx, view.cy, *view.limits, view.width, view.height, view.near, view.far,
+        view.eps2d, view.antialiased, means2d, conics, opac2d, depths, colors, extents, visible, basis,
+    )
+    kept = np.flatnonzero(visible)
+    return Projection(means2d[kept], conics[kept], opac2d[kept], colors[kept], depths[kept], extents[kept],
+                      pair_pose[kept], pair_gauss[kept], row_of[kept], gaussians, degree, centres)
+
+
+def project_backward(proj: Projection, g_pairs: np.ndarray, poses: np.ndarray, view: View, gaussian_grads: bool):
+    """(per-pair Gaussian gradients ``(means [M, 3], quats [M, 4], scales [M, 3], opacities [M], sh [M,
+    K, 3])`` (meaningful only when ``gaussian_grads``), pose gradient ``[B, 15]``) from the per-pair
+    screen-space gradient ``g_pairs [M, 10]`` (float64, columns as ``raster_kernels.GRADIENT``)."""
+    num = proj.pose_index.shape[0]
+    num_coef = (proj.degree + 1) ** 2
+    chunks = max(1, min(numba.get_num_threads(), num))
+    d_means, d_quats, d_scales = np.empty((num, 3)), np.empty((num, 4)), np.empty((num, 3))
+    d_opac, d_sh = np.empty(num), np.empty((num, num_coef, 3))
+    d_pose_chunks = np.zeros((chunks, poses.shape[0], 15))
+    pk.project_pairs_backward(
+        proj.pose_index, proj.rows, *proj.gaussians, proj.degree, poses, proj.centres, view.fx, view.fy, *view.limits,
+        view.eps2d, view.antialiased, g_pairs, gaussian_grads, chunks, d_means, d_quats, d_scales, d_opac, d_sh,
+        d_pose_chunks,
+    )
+    return (d_means, d_quats, d_scales, d_opac, d_sh), d_pose_chunks.sum(0)
+
+
+class RenderGaussians(torch.autograd.Function):
+    """``(means [N, 3], quats [N, 4], scales [N, 3], opacities [N], sh [N, K, 3], poses [B, 4, 4],
+    background [3], view, dtype)`` -> ``rgb [B, H, W, 3]``, ``depth [B, H, W]``, ``alpha [B, H, W]`` in
+    ``dtype`` (the map's; the compositing kernels are specialised for it) and, without gradient, the
+    number of visible pairs (a 0-d int64 tensor). One autograd node for the whole render: the
+    kernels write the outputs and take their gradients, so no tensor code assembles either. Uses the
+    SH bands that ``sh`` holds; gradients to the map, the poses and the background."""
 
     @staticmethod
-    def forward(ctx, means, quats, scales, opacities, sh, poses, view: View):
+    def forward(ctx, means, quats, scales, opacities, sh, poses, background, view: View, dtype: torch.dtype):
         with KERNEL_LOCK:
-            return ProjectPairs._forward(ctx, means, quats, scales, opacities, sh, poses, view)
+            return RenderGaussians._forward(ctx, means, quats, scales, opacities, sh, poses, background, view, dtype)
 
     @staticmethod
-    def _forward(ctx, means, quats, scales, opacities, sh, poses, view):
-        m, q, s, o, c = (_np(t) for t in (means, quats, scales, opacities, sh))
+    def _forward(ctx, means, quats, scales, opacities, sh, poses, background, view, dtype):
         pose_np = _np(poses).astype(np.float64)
-        centres = camera_centres(pose_np)
-        gain_x, gain_y, slack = view.screen_reach_bounds()
-        keep = np.empty((pose_np.shape[0], m.shape[0]), dtype=np.uint8)
-        pk.cull_pairs(m, s, o, pose_np, view.fx, view.fy, view.cx, view.cy, view.width, view.height,
-                      view.near, view.far, gain_x, gain_y, slack, keep)
-        # contiguous: np.nonzero's are strided views (contiguous only for <= 1 pair), a second specialisation
-        pair_pose, pair_gauss = (np.ascontiguousarray(a) for a in np.nonzero(keep))
-        row_of, gaussians = float64_rows(pair_gauss, (m, q, s, o, c))
-        num = pair_pose.shape[0]
-        means2d, conics = np.empty((num, 2)), np.empty((num, 3))
-        opac2d, depths = np.empty(num), np.empty(num)
-        colors, extents = np.empty((num, 3)), np.empty((num, 2))
-        visible, basis = np.empty(num, np.uint8), np.empty((num, 16))
-        degree = {1: 0, 4: 1, 9: 2, 16: 3}[c.shape[1]]
-        pk.project_pairs(
-            pair_pose, row_of, *gaussians, degree, pose_np, centres,
-            view.fx, view.fy, view.cx, view.cy, *view.limits, view.width, view.height, view.near, view.far,
-            view.eps2d, view.antialiased, means2d, conics, opac2d, depths, colors, extents, visible, basis,
-        )
-        kept = np.flatnonzero(visible)
-        pair_pose, pair_gauss, row_of = pair_pose[kept], pair_gauss[kept], row_of[kept]
-        ctx.save_for_backward(means, quats, scales, opacities, sh, poses)
-        ctx.pairs = (pair_pose, pair_gauss, row_of, gaussians, degree, centres)
-        ctx.view = view
-        outs = [torch.from_numpy(np.ascontiguousarray(a[kept])) for a in (means2d, conics, opac2d, colors, depths)]
-        extras = (torch.from_numpy(extents[kept]), torch.from_numpy(pair_pose), torch.from_numpy(pair_gauss))
-        ctx.mark_non_differentiable(*extras)
-        return (*outs, *extras)
+        proj = project(*(_np(t) for t in (means, quats, scales, opacities, sh)), pose_np, view)
+        tile_start, listed_pair = bin_pairs(proj.means2d, proj.conics, proj.opacities, proj.depths, proj.extents,
+                                            proj.pose_index, pose_np.shape[0], view)
+        real = _NUMPY_DTYPE[dtype]
+        screen = [a.astype(real, copy=False) for a in (proj.means2d, proj.conics, proj.opacities, proj.colors,
+                                                        proj.depths)]
+        screen.append(rk.row_reach(proj.conics, proj.opacities))
+        bg = _np(background).astype(real)
+        tiles_x, tiles_y = view.tiles
+        B, H, W = pose_np.shape[0], view.height, view.width
+        out, walked = np.empty((B, H, W, 5), real), np.empty((B, H, W), np.int32)
+        rgb, depth, alpha = np.empty((B, H, W, 3), real), np.empty((B, H, W), real), np.empty((B, H, W), real)
+        rk.composite_forward(tile_start, listed_pair, *screen, bg, view.tile_size, tiles_x, tiles_y, W, H, real, out,
+                             walked, rgb, depth, alpha)
+        ctx.state = (proj, tile_start, listed_pair, screen, bg, out, walked, depth, pose_np, view)
+        inputs = (means, quats, scales, opacities, sh, poses, background)
+        ctx.shapes, ctx.dtypes = tuple(t.shape for t in inputs), tuple(t.dtype for t in inputs)
+        num_visible = torch.tensor(proj.pose_index.shape[0])
+        ctx.mark_non_differentiable(num_visible)
+        return torch.from_numpy(rgb), torch.from_numpy(depth), torch.from_numpy(alpha), num_visible
 
     @staticmethod
-    def backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths, *_):
+    def backward(ctx, g_rgb, g_depth, g_alpha, _):
         with KERNEL_LOCK:
-            return ProjectPairs._backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths)
+            return RenderGaussians._backward(ctx, g_rgb, g_depth, g_alpha)
 
     @staticmethod
-    def _backward(ctx, g_means2d, g_conics, g_opac2d, g_colors, g_depths):
-        means, quats, scales, opacities, sh, poses = ctx.saved_tensors
-        pair_pose, pair_gauss, row_of, gaussians, degree, centres = ctx.pairs
-        view = ctx.view
-        num, dtype = pair_pose.shape[0], means.dtype
-        grads_in = [
-            np.zeros(shape) if g is None else g.detach().to(torch.float64).contiguous().numpy()
-            for g, shape in ((g_means2d, (num, 2)), (g_conics, (num, 3)), (g_opac2d, (num,)), (g_depths, (num,)), (g_colors, (num, 3)))
-        ]
+    def _backward(ctx, g_rgb, g_depth, g_alpha):
+        proj, tile_start, listed_pair, screen, bg, out, walked, depth, pose_np, view = ctx.state
+        real = out.dtype.type
+        grads_out = [np.zeros(shape, real) if g is None else _np(g.to(torch.from_numpy(out).dtype))
+                     for g, shape in ((g_rgb, out.shape[:3] + (3,)), (g_depth, out.shape[:3]), (g_alpha, out.shape[:3]))]
+        tiles_x, tiles_y = view.tiles
+        grad_listed = np.empty((listed_pair.shape[0], rk.GRADIENT), real)
+        grad_bg = np.empty((tile_start.shape[0] - 1, 3), real)
+        rk.composite_backward(tile_start, listed_pair, *screen, bg, view.tile_size, tiles_x, tiles_y, view.width,
+                              view.height, real, out, walked, depth, *grads_out, grad_listed, grad_bg)
+        g_pairs = np.zeros((proj.pose_index.shape[0], rk.GRADIENT))
+        pk.scatter_rows(grad_listed, listed_pair, g_pairs)
         gaussian_grads = any(ctx.needs_input_grad[:5])
-        num_coef = (degree + 1) ** 2
-        chunks = max(1, min(numba.get_num_threads(), num))
-        d_means, d_quats, d_scales = np.empty((num, 3)), np.empty((num, 4)), np.empty((num, 3))
-        d_opac, d_sh = np.empty(num), np.empty((num, num_coef, 3))
-        d_pose_chunks = np.zeros((chunks, poses.shape[0], 15))
-        pk.project_pairs_backward(
-            pair_pose, row_of, *gaussians, degree,
-            _np(poses).astype(np.float64), centres, view.fx, view.fy, *view.limits, view.eps2d, view.antialiased,
-            *grads_in, gaussian_grads, chunks, d_means, d_quats, d_scales, d_opac, d_sh, d_pose_chunks,
-            np.empty((num, 16)), np.empty((num, 16)),
-        )
-        grads = [None] * 7
-        n_all = means.shape[0]
-        per_gaussian = ((0, d_means, means), (1, d_quats, quats), (2, d_scales, scales), (3, d_opac[:, None], opacities),
-                        (4, d_sh.reshape(num, -1), sh))
-        for slot, rows, leaf in per_gaussian:
+        per_pair, d_pose = project_backward(proj, g_pairs, pose_np, view, gaussian_grads)
+        grads = [None] * 9
+        for slot, rows in enumerate(per_pair):
             if ctx.needs_input_grad[slot]:
-                total = np.zeros((n_all, rows.shape[1]))
-                pk.scatter_rows(rows, pair_gauss, total)
-                grads[slot] = torch.from_numpy(total).to(dtype).reshape(leaf.shape)
+                shape = ctx.shapes[slot]
+                total = np.zeros((shape[0], math.prod(shape[1:])))
+                pk.scatter_rows(rows.reshape(rows.shape[0], total.shape[1]), proj.gaussian_index, total)
+                grads[slot] = torch.from_numpy(total).to(ctx.dtypes[slot]).reshape(shape)
         if ctx.needs_input_grad[5]:
-            grads[5] = _pose_gradient(d_pose_chunks.sum(0), _np(poses).astype(np.float64)).to(poses.dtype)
+            grads[5] = _pose_gradient(d_pose, pose_np).to(ctx.dtypes[5])
+        if ctx.needs_input_grad[6]:
+            grads[6] = torch.from_numpy(grad_bg.sum(0, dtype=np.float64)).to(ctx.dtypes[6])
         return tuple(grads)
 
 
@@ -186,51 +241,6 @@ def _pose_gradient(d_pose: np.ndarray, poses: np.ndarray) -> torch.Tensor:
     out[:, :3, :3] = d_R
     out[:, :3, 3] = d_t
     return torch.from_numpy(out)
-
-
-class CompositeTiles(torch.autograd.Function):
-    """``(means2d [M, 2], conics [M, 3], opacities [M], colors [M, 3], depths [M], extents [M, 2],
-    pose_index [M], num_poses, view, dtype)`` -> ``[B, H, W, 5]`` accumulated colour, depth and
-    alpha (``alpha = 1 - T``) in ``dtype`` (the map's), the compositing kernels specialised for it.
-    Binning runs in float64, the dtype of :class:`ProjectPairs`' outputs."""
-
-    @staticmethod
-    def forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses: int, view: View,
-                dtype: torch.dtype):
-        with KERNEL_LOCK:
-            return CompositeTiles._forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses,
-                                           view, dtype)
-
-    @staticmethod
-    def _forward(ctx, means2d, conics, opac2d, colors, depths, extents, pose_index, num_poses, view, dtype):
-        screen = [_np(t) for t in (means2d, conics, opac2d, colors, depths)]
-        tile_start, listed_pair = bin_pairs(*screen[:3], screen[4], _np(extents), _np(pose_index), num_poses, view)
-        real = _NUMPY_DTYPE[dtype]
-        arrays = [a.astype(real, copy=False) for a in screen] + [rk.row_reach(screen[1], screen[2])]
-        tiles_x, tiles_y = view.tiles
-        out = np.zeros((num_poses, view.height, view.width, 5), real)
-        walked = np.zeros((num_poses, view.height, view.width), np.int32)
-        rk.composite_forward(tile_start, listed_pair, *arrays, view.tile_size, tiles_x, tiles_y, view.width, view.height,
-                             real, out, walked)
-        ctx.state = (tile_start, listed_pair, arrays, out, walked, view)
-        return torch.from_numpy(out)
-
-    @staticmethod
-    def backward(ctx, grad_out):
-        with KERNEL_LOCK:
-            return CompositeTiles._backward(ctx, grad_out)
-
-    @staticmethod
-    def _backward(ctx, grad_out):
-        tile_start, listed_pair, arrays, out, walked, view = ctx.state
-        tiles_x, tiles_y = view.tiles
-        grad_listed = np.zeros((listed_pair.shape[0], rk.GRADIENT))
-        rk.composite_backward(tile_start, listed_pair, *arrays, view.tile_size, tiles_x, tiles_y, view.width, view.height,
-                              out.dtype.type, out, walked, _np(grad_out.to(torch.from_numpy(out).dtype)), grad_listed)
-        per_pair = np.zeros((arrays[0].shape[0], rk.GRADIENT))
-        pk.scatter_rows(grad_listed, listed_pair, per_pair)
-        g = torch.from_numpy(per_pair)
-        return g[:, 0:2], g[:, 2:5], g[:, 5], g[:, 6:9], g[:, 9], None, None, None, None, None
 
 
 _NUMPY_DTYPE = {torch.float32: np.float32, torch.float64: np.float64}

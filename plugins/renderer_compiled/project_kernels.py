@@ -171,23 +171,23 @@ def _quat_backward(qw, qx, qy, qz, norm, g00, g01, g02, g10, g11, g12, g20, g21,
 def project_pairs_backward(
     pair_pose, pair_gauss, means, quats, scales, opacities, sh, degree, poses, centres,
     fx, fy, lx_max, lx_min, ly_max, ly_min, eps2d, antialiased,
-    g_means2d, g_conics, g_opac2d, g_depths, g_colors, gaussian_grads, num_chunks,
-    d_means, d_quats, d_scales, d_opacities, d_sh, d_pose_chunks, basis, d_basis,
+    g_pairs, gaussian_grads, num_chunks, d_means, d_quats, d_scales, d_opacities, d_sh, d_pose_chunks,
 ):
     """Chain rule of :func:`project_pairs` for visible pairs ``[M]`` (those it marked visible).
 
-    Gradients in: ``g_means2d [M, 2]``, ``g_conics [M, 3]``, ``g_opac2d [M]``, ``g_depths [M]``,
-    ``g_colors [M, 3]``. Out, per pair (summed per Gaussian by the caller): ``d_means [M, 3]``,
-    ``d_quats [M, 4]``, ``d_scales [M, 3]``, ``d_opacities [M]``, ``d_sh [M, (degree+1)^2, 3]``
-    (the last four only when ``gaussian_grads``); per chunk of pairs and pose
-    ``d_pose_chunks [num_chunks, B, 15]``: d/dW (row-major), d/dt, d/dcentre. Scratch: ``basis``,
-    ``d_basis [M, 16]``.
+    Gradients in: ``g_pairs [M, 10]`` (float64) per pair, columns mean x, y, conic a, b, c,
+    opacity, colour r, g, b, depth (``raster_kernels.GRADIENT``). Out, per pair (summed per
+    Gaussian by the caller): ``d_means [M, 3]``, ``d_quats [M, 4]``, ``d_scales [M, 3]``,
+    ``d_opacities [M]``, ``d_sh [M, (degree+1)^2, 3]`` (the last four only when ``gaussian_grads``);
+    per chunk of pairs and pose ``d_pose_chunks [num_chunks, B, 15]``: d/dW (row-major), d/dt,
+    d/dcentre.
     """
     num_pairs = pair_pose.shape[0]
     num_coef = (degree + 1) * (degree + 1)
     per_chunk = (num_pairs + num_chunks - 1) // num_chunks
     for chunk in prange(num_chunks):
         acc = d_pose_chunks[chunk]
+        basis, d_basis = np.empty(16), np.empty(16)  # scratch of this chunk (in cache, not one row per pair)
         for i in range(chunk * per_chunk, min(num_pairs, (chunk + 1) * per_chunk)):
             b, n = pair_pose[i], pair_gauss[i]
             w00, w01, w02 = poses[b, 0, 0], poses[b, 0, 1], poses[b, 0, 2]
@@ -225,12 +225,12 @@ def project_pairs_backward(
             inv_det = 1.0 / (cxx * cyy - raw_xy * raw_xy)
             ca, cb, cc = cyy * inv_det, -raw_xy * inv_det, cxx * inv_det
             # conic = cov^-1: dL/dcov = -Q G Q, the off-diagonal entry counted twice
-            ga, gc = g_conics[i, 0], g_conics[i, 2]
-            h = 0.5 * g_conics[i, 1]
+            ga, gc = g_pairs[i, 2], g_pairs[i, 4]
+            h = 0.5 * g_pairs[i, 3]
             d_xx = -(ca * ca * ga + 2.0 * ca * cb * h + cb * cb * gc)
             d_xy = -2.0 * (ca * cb * ga + (ca * cc + cb * cb) * h + cb * cc * gc)
             d_yy = -(cb * cb * ga + 2.0 * cb * cc * h + cc * cc * gc)
-            g_opac = g_opac2d[i]
+            g_opac = g_pairs[i, 5]
             d_opacity = g_opac
             if antialiased:
                 ratio_raw = (raw_xx * raw_yy - raw_xy * raw_xy) * inv_det
@@ -274,10 +274,10 @@ def project_pairs_backward(
                 d_ux = 0.0
             if uy_raw < ly_min or uy_raw > ly_max:
                 d_uy = 0.0
-            d_ux += fx * g_means2d[i, 0]  # means2d uses the unclamped x r, y r
-            d_uy += fy * g_means2d[i, 1]
+            d_ux += fx * g_pairs[i, 0]  # means2d uses the unclamped x r, y r
+            d_uy += fy * g_pairs[i, 1]
             d_r += x * d_ux + y * d_uy
-            dp0, dp1, dp2 = r * d_ux, r * d_uy, g_depths[i] - r * r * d_r
+            dp0, dp1, dp2 = r * d_ux, r * d_uy, g_pairs[i, 9] - r * r * d_r
             # d/dW: from T and from p = W m + t
             acc[b, 0] += fr * dt00 + dp0 * m0
             acc[b, 1] += fr * dt01 + dp0 * m1
@@ -300,20 +300,20 @@ def project_pairs_backward(
             if degree > 0:
                 norm = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
                 vx, vy, vz = vx / norm, vy / norm, vz / norm
-            fill_basis(vx, vy, vz, degree, basis[i])
+            fill_basis(vx, vy, vz, degree, basis)
             for k in range(num_coef):
-                d_basis[i, k] = 0.0
+                d_basis[k] = 0.0
             for ch in range(3):
                 raw = 0.0
                 for k in range(num_coef):
-                    raw += basis[i, k] * sh[n, k, ch]
-                g_raw = g_colors[i, ch] if raw > -0.5 else 0.0  # the clamp at 0 passes no gradient
+                    raw += basis[k] * sh[n, k, ch]
+                g_raw = g_pairs[i, 6 + ch] if raw > -0.5 else 0.0  # the clamp at 0 passes no gradient
                 for k in range(num_coef):
                     if gaussian_grads:
-                        d_sh[i, k, ch] = basis[i, k] * g_raw
-                    d_basis[i, k] += sh[n, k, ch] * g_raw
+                        d_sh[i, k, ch] = basis[k] * g_raw
+                    d_basis[k] += sh[n, k, ch] * g_raw
             if degree > 0:
-                du0, du1, du2 = basis_gradient(vx, vy, vz, degree, d_basis[i])
+                du0, du1, du2 = basis_gradient(vx, vy, vz, degree, d_basis)
                 radial = vx * du0 + vy * du1 + vz * du2
                 dd0, dd1, dd2 = (du0 - vx * radial) / norm, (du1 - vy * radial) / norm, (du2 - vz * radial) / norm
                 dm0 += dd0

@@ -32,6 +32,7 @@ ALPHA_MAX = 0.99
 TRANSMITTANCE_MIN = 1e-4
 SIGMA_CAP = 6.0  # above log(255) (the largest sigma with alpha >= 1/255): the range of _exp_neg
 LIMIT_SLACK = 1e-6  # the ellipse a fragment visits is widened by it: never skips a pixel the exact alpha test keeps
+ALPHA_DEPTH_MIN = 1e-6  # the expected depth is 0 where alpha is at most this
 GRADIENT = 10  # per listed pair: mean x, mean y, conic a, b, c, opacity, colour r, g, b, depth
 
 
@@ -203,10 +204,14 @@ def _all_stopped(stop, count):
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"})
-def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, tile_size, tiles_x,
-                      tiles_y, width, height, real, out, walked):
-    """``out [B, H, W, 5]`` (``real``, zeroed): accumulated colour, depth and alpha; ``walked [B, H, W]``
-    (int32, zeroed): the list position at which each pixel stopped early (the list length when it did not).
+def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, background, tile_size,
+                      tiles_x, tiles_y, width, height, real, out, walked, rgb, depth_out, alpha_out):
+    """``out [B, H, W, 5]`` (``real``): accumulated colour, depth and alpha (kept for the backward pass);
+    ``walked [B, H, W]`` (int32): the list position at which each pixel stopped early (the list length
+    when it did not); the render itself, ``rgb [B, H, W, 3] = colour + (1 - alpha) background``,
+    ``depth_out [B, H, W]`` = accumulated depth / alpha (0 where ``alpha <= 1e-6``) and ``alpha_out
+    [B, H, W]`` (written here, so that no tensor code assembles them). Every pixel is written, those of
+    tiles without pairs too.
 
     The screen-space arrays are in ``real`` (float32 or float64), and so is the arithmetic; ``reach
     [M]`` (float64): see :func:`row_reach`. Fragment-major within a tile: each listed pair updates
@@ -218,10 +223,9 @@ def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, 
     xs, ys = _pixel_offsets(tile_size, real)
     zero, one, half = real(0.0), real(1.0), real(0.5)
     alpha_min, alpha_max, t_min, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(TRANSMITTANCE_MIN), real(SIGMA_CAP)
+    bg_r, bg_g, bg_b, depth_min = background[0], background[1], background[2], real(ALPHA_DEPTH_MIN)
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
-        if end == start:
-            continue
         count = np.int32(end - start)
         b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
         trans = np.ones(pixels, real)
@@ -264,27 +268,39 @@ def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, 
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
                 p = (py - py0) * tile_size + (px - px0)
+                alpha = one - trans[p]
                 out[b, py, px, 0], out[b, py, px, 1], out[b, py, px, 2] = acc_r[p], acc_g[p], acc_b[p]
-                out[b, py, px, 3], out[b, py, px, 4] = acc_d[p], one - trans[p]
+                out[b, py, px, 3], out[b, py, px, 4] = acc_d[p], alpha
                 walked[b, py, px] = stop[p]
+                clear = one - alpha
+                rgb[b, py, px, 0] = acc_r[p] + clear * bg_r
+                rgb[b, py, px, 1] = acc_g[p] + clear * bg_g
+                rgb[b, py, px, 2] = acc_b[p] + clear * bg_b
+                depth_out[b, py, px] = acc_d[p] / alpha if alpha > depth_min else zero
+                alpha_out[b, py, px] = alpha
 
 
 @njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
-def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, tile_size, tiles_x,
-                       tiles_y, width, height, real, out, walked, grad_out, grad_listed):
-    """``grad_listed [R, GRADIENT]`` (float64): the gradient of each listed (tile, pair) entry from
-    ``grad_out [B, H, W, 5]`` (``real``), the gradient of :func:`composite_forward`'s ``out``; the
-    same branch-free fragment-major walk, each pair's gradient summed over the tile's pixels in
-    registers (``reassoc``: those sums may be vectorized). The part of ``out . g`` behind a
-    fragment is ``out . g`` less the running sum of the fragments before it."""
+def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, background, tile_size,
+                       tiles_x, tiles_y, width, height, real, out, walked, depth_out, g_rgb, g_depth, g_alpha, grad_listed,
+                       grad_background):
+    """``grad_listed [R, GRADIENT]`` (``real``, every row written): the gradient of each listed (tile,
+    pair) entry, and ``grad_background [tiles, 3]`` (``real``) each tile's part of the background's,
+    from the gradients of :func:`composite_forward`'s render ``g_rgb [B, H, W, 3]``, ``g_depth``,
+    ``g_alpha [B, H, W]`` (zeros for an output without gradient), first turned into the gradient of
+    its ``out`` per pixel. Then the same branch-free fragment-major walk, each pair's gradient
+    summed over the tile's pixels in registers (``reassoc``: those sums may be vectorized). The part
+    of ``out . g`` behind a fragment is ``out . g`` less the running sum of the fragments before it."""
     pixels = tile_size * tile_size
     xs, ys = _pixel_offsets(tile_size, real)
     zero, one, half = real(0.0), real(1.0), real(0.5)
     alpha_min, alpha_max, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(SIGMA_CAP)
+    bg_r, bg_g, bg_b, depth_min = background[0], background[1], background[2], real(ALPHA_DEPTH_MIN)
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
-        if end == start:
-            continue
+        for r in range(start, end):
+            for col in range(GRADIENT):
+                grad_listed[r, col] = zero
         b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
         trans = np.ones(pixels, real)
         behind = np.zeros(pixels, real)
@@ -292,16 +308,28 @@ def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors,
                               np.zeros(pixels, real), np.zeros(pixels, real))
         stop = np.zeros(pixels, np.int32)  # 0 outside the image: no fragment is composited there
         last = 0
+        bg_gr = bg_gg = bg_gb = zero
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
                 p = (py - py0) * tile_size + (px - px0)
-                g0, g1, g2, g3, g4 = (grad_out[b, py, px, 0], grad_out[b, py, px, 1], grad_out[b, py, px, 2],
-                                      grad_out[b, py, px, 3], grad_out[b, py, px, 4])
+                # rgb = colour + (1 - alpha) background, depth = accumulated depth / alpha (above 1e-6)
+                g0, g1, g2 = g_rgb[b, py, px, 0], g_rgb[b, py, px, 1], g_rgb[b, py, px, 2]
+                alpha = out[b, py, px, 4]
+                clear = one - alpha
+                bg_gr += clear * g0
+                bg_gg += clear * g1
+                bg_gb += clear * g2
+                g4 = g_alpha[b, py, px] - (g0 * bg_r + g1 * bg_g + g2 * bg_b)
+                g3 = zero
+                if alpha > depth_min:
+                    g3 = g_depth[b, py, px] / alpha
+                    g4 -= g3 * depth_out[b, py, px]
                 gr[p], gg[p], gb[p], gd[p], ga[p] = g0, g1, g2, g3, g4
                 behind[p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
                              + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
                 stop[p] = walked[b, py, px]
                 last = max(last, stop[p])
+        grad_background[t, 0], grad_background[t, 1], grad_background[t, 2] = bg_gr, bg_gg, bg_gb
         for k in range(last):
             k32 = np.int32(k)
             i = listed_pair[start + k]

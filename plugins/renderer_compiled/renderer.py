@@ -13,7 +13,7 @@ from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
 from .config import CompiledRendererConfig
-from .functions import CompositeTiles, ProjectPairs, View
+from .functions import RenderGaussians, View
 
 
 class CompiledRenderer(Renderer):
@@ -64,20 +64,15 @@ class CompiledRenderer(Renderer):
         self.set_threads()
         batch_shape, poses, background = batched_render_inputs(cam_from_world, background, scene.dtype, scene.device)
         view = self.view(camera)
-        means2d, conics, opacities, colors, depths, extents, pose_index, _ = ProjectPairs.apply(
-            scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), poses, view
+        rgb, depth, alpha, num_visible = RenderGaussians.apply(
+            scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), poses, background, view,
+            scene.dtype,
         )
-        acc = CompositeTiles.apply(means2d, conics, opacities, colors, depths, extents, pose_index, poses.shape[0], view,
-                                   scene.dtype)
-        alpha = acc[..., 4]
-        rgb = acc[..., :3] + (1.0 - alpha)[..., None] * background
-        has = alpha > 1e-6
-        depth = torch.where(has, acc[..., 3] / torch.where(has, alpha, torch.ones_like(alpha)), torch.zeros_like(alpha))
         H, W = camera.height, camera.width
         return RenderOutput(
             rgb=rgb.reshape(*batch_shape, H, W, 3),
             depth=depth.reshape(*batch_shape, H, W),
             alpha=alpha.reshape(*batch_shape, H, W),
-            num_visible=int(means2d.shape[0]),
+            num_visible=int(num_visible),
         )
 

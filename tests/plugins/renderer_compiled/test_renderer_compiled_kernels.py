@@ -11,7 +11,7 @@ from numba import njit
 
 from compiled_test_support import aerial_view
 from lsgsfw_plugins.renderer_compiled import raster_kernels as rk
-from lsgsfw_plugins.renderer_compiled.functions import ProjectPairs, bin_pairs
+from lsgsfw_plugins.renderer_compiled.functions import bin_pairs, project
 from lsgsfw_plugins.renderer_compiled.renderer import CompiledRenderer
 
 
@@ -39,11 +39,10 @@ def test_binning_lists_every_touching_pair_front_to_back(tile_size):
     that tile's list, and each list is in depth order."""
     scene, camera, pose = aerial_view(48, 36)
     view = CompiledRenderer({"tile_size": tile_size}).view(camera)
-    with torch.no_grad():
-        means2d, conics, opac, colors, depths, extents, pose_index, _ = ProjectPairs.apply(
-            scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), pose[None], view
-        )
-    arrays = [t.numpy() for t in (means2d, conics, opac, depths, extents, pose_index)]
+    proj = project(*(t.contiguous().numpy() for t in (scene.means, scene.quats, scene.scales, scene.opacities, scene.sh)),
+                   pose[None].double().numpy(), view)
+    arrays = [proj.means2d, proj.conics, proj.opacities, proj.depths, proj.extents, proj.pose_index]
+    means2d, conics, opac, depths = (torch.from_numpy(a) for a in arrays[:4])
     tile_start, listed = bin_pairs(*arrays[:4], arrays[4], arrays[5], 1, view)
     tiles_x, _ = view.tiles
     ys, xs = np.meshgrid(np.arange(camera.height) + 0.5, np.arange(camera.width) + 0.5, indexing="ij")
