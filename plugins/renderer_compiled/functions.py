@@ -84,7 +84,13 @@ def float64_rows(pair_gauss: np.ndarray, gaussians: tuple[np.ndarray, ...]) -> t
     """
     if all(g.dtype == np.float64 for g in gaussians):
         return pair_gauss, gaussians
-    return np.arange(pair_gauss.shape[0]), tuple(g[pair_gauss].astype(np.float64) for g in gaussians)
+    rows = []
+    for g in gaussians:
+        flat = g.reshape(g.shape[0], -1)
+        out = np.empty((pair_gauss.shape[0], flat.shape[1]))
+        pk.gather_rows(flat, pair_gauss, out)
+        rows.append(out.reshape((pair_gauss.shape[0],) + g.shape[1:]))
+    return np.arange(pair_gauss.shape[0]), tuple(rows)
 
 
 @dataclass
@@ -127,12 +133,13 @@ def project(m, q, s, o, c, poses: np.ndarray, view: View) -> Projection:
     means2d, conics = np.empty((num, 2)), np.empty((num, 3))
     opac2d, depths = np.empty(num), np.empty(num)
     colors, extents = np.empty((num, 3)), np.empty((num, 2))
-    visible, basis = np.empty(num, np.uint8), np.empty((num, 16))
+    visible = np.empty(num, np.uint8)
     degree = {1: 0, 4: 1, 9: 2, 16: 3}[c.shape[1]]
+    chunks = max(1, min(numba.get_num_threads(), num))
     pk.project_pairs(
         pair_pose, row_of, *gaussians, degree, poses, centres,
         view.fx, view.fy, view.cx, view.cy, *view.limits, view.width, view.height, view.near, view.far,
-        view.eps2d, view.antialiased, means2d, conics, opac2d, depths, colors, extents, visible, basis,
+        view.eps2d, view.antialiased, chunks, means2d, conics, opac2d, depths, colors, extents, visible,
     )
     kept = np.flatnonzero(visible)
     return Projection(means2d[kept], conics[kept], opac2d[kept], colors[kept], depths[kept], extents[kept],
@@ -250,14 +257,16 @@ def bin_pairs(means2d, conics, opac2d, depths, extents, pose_index, num_poses: i
     """(tile_start ``[B tiles + 1]``, listed_pair ``[R]``): each tile's pairs front to back."""
     tiles_x, tiles_y = view.tiles
     num_tiles = num_poses * tiles_x * tiles_y
+    slots = np.empty(depths.shape[0], np.int64)
+    rk.tile_slots(means2d, extents, view.tile_size, view.width, view.height, slots)
     order = np.argsort(depths, kind="stable")
-    counts = np.empty(order.shape[0], np.int64)
-    rk.count_tiles(order, means2d, conics, opac2d, extents, view.tile_size, view.width, view.height, counts)
-    offsets = np.cumsum(counts) - counts
-    total = int(counts.sum())
+    slot_start = np.empty_like(slots)
+    in_order = slots[order]
+    slot_start[order] = np.cumsum(in_order) - in_order
+    total = int(in_order.sum())
     tile_of, pair_of = np.empty(total, np.int64), np.empty(total, np.int64)
-    rk.list_tiles(order, pose_index, means2d, conics, opac2d, extents, view.tile_size, tiles_x, tiles_y,
-                  view.width, view.height, offsets, tile_of, pair_of)
+    rk.list_tiles(pose_index, means2d, conics, opac2d, extents, view.tile_size, tiles_x, tiles_y, view.width,
+                  view.height, slot_start, tile_of, pair_of)
     tile_start, listed_pair = np.empty(num_tiles + 1, np.int64), np.empty(total, np.int64)
     rk.sort_by_tile(tile_of, pair_of, num_tiles, tile_start, listed_pair)
-    return tile_start, listed_pair
+    return tile_start, listed_pair[: tile_start[-1]]

@@ -77,8 +77,8 @@ def _rotation(qw, qx, qy, qz):
 @njit(cache=True, parallel=True)
 def project_pairs(
     pair_pose, pair_gauss, means, quats, scales, opacities, sh, degree, poses, centres,
-    fx, fy, cx, cy, lx_max, lx_min, ly_max, ly_min, width, height, near, far, eps2d, antialiased,
-    means2d, conics, opac2d, depths, colors, extents, visible, basis,
+    fx, fy, cx, cy, lx_max, lx_min, ly_max, ly_min, width, height, near, far, eps2d, antialiased, num_chunks,
+    means2d, conics, opac2d, depths, colors, extents, visible,
 ):
     """Project the candidate pairs ``[M]`` (``pair_pose``, ``pair_gauss``).
 
@@ -86,73 +86,78 @@ def project_pairs(
     ``sh [N, K, 3]`` with ``K >= (degree+1)^2``), ``poses [B, 4, 4]``, ``centres [B, 3]``.
     Outputs per pair: ``means2d [M, 2]``, ``conics [M, 3]``, ``opac2d [M]``, ``depths [M]``,
     ``colors [M, 3]``, ``extents [M, 2]`` (half sizes of the alpha >= 1/255 box), ``visible [M]``
-    (in depth, positive determinant, opacity >= 1/255 and the box meets the pixel centres);
-    ``basis [M, 16]`` is scratch space. Invisible pairs get no colour.
+    (in depth, positive determinant, opacity >= 1/255 and the box meets the pixel centres).
+    Invisible pairs get no colour. ``num_chunks`` chunks of pairs run in parallel, each with its own
+    scratch row of SH basis values.
     """
     num_coef = (degree + 1) * (degree + 1)
-    for i in prange(pair_pose.shape[0]):
-        b, n = pair_pose[i], pair_gauss[i]
-        visible[i] = 0
-        m0, m1, m2 = means[n, 0], means[n, 1], means[n, 2]
-        x = poses[b, 0, 0] * m0 + poses[b, 0, 1] * m1 + poses[b, 0, 2] * m2 + poses[b, 0, 3]
-        y = poses[b, 1, 0] * m0 + poses[b, 1, 1] * m1 + poses[b, 1, 2] * m2 + poses[b, 1, 3]
-        z = poses[b, 2, 0] * m0 + poses[b, 2, 1] * m1 + poses[b, 2, 2] * m2 + poses[b, 2, 3]
-        if not (z > near and z < far):
-            continue
-        r = 1.0 / z
-        ux = min(max(x * r, lx_min), lx_max)
-        uy = min(max(y * r, ly_min), ly_max)
-        fr, gr = fx * r, fy * r
-        t00 = fr * (poses[b, 0, 0] - ux * poses[b, 2, 0])
-        t01 = fr * (poses[b, 0, 1] - ux * poses[b, 2, 1])
-        t02 = fr * (poses[b, 0, 2] - ux * poses[b, 2, 2])
-        t10 = gr * (poses[b, 1, 0] - uy * poses[b, 2, 0])
-        t11 = gr * (poses[b, 1, 1] - uy * poses[b, 2, 1])
-        t12 = gr * (poses[b, 1, 2] - uy * poses[b, 2, 2])
-        q00, q01, q02, q10, q11, q12, q20, q21, q22, _ = _rotation(quats[n, 0], quats[n, 1], quats[n, 2], quats[n, 3])
-        s0, s1, s2 = scales[n, 0], scales[n, 1], scales[n, 2]
-        # A = T rot diag(s)
-        a00 = (t00 * q00 + t01 * q10 + t02 * q20) * s0
-        a01 = (t00 * q01 + t01 * q11 + t02 * q21) * s1
-        a02 = (t00 * q02 + t01 * q12 + t02 * q22) * s2
-        a10 = (t10 * q00 + t11 * q10 + t12 * q20) * s0
-        a11 = (t10 * q01 + t11 * q11 + t12 * q21) * s1
-        a12 = (t10 * q02 + t11 * q12 + t12 * q22) * s2
-        raw_xx = a00 * a00 + a01 * a01 + a02 * a02
-        raw_xy = a00 * a10 + a01 * a11 + a02 * a12
-        raw_yy = a10 * a10 + a11 * a11 + a12 * a12
-        cxx, cyy = raw_xx + eps2d, raw_yy + eps2d
-        det = cxx * cyy - raw_xy * raw_xy
-        if not det > 0.0:
-            continue
-        inv_det = 1.0 / det
-        opac = opacities[n]
-        if antialiased:
-            opac *= math.sqrt(max((raw_xx * raw_yy - raw_xy * raw_xy) * inv_det, 0.0))
-        u, v = fx * x * r + cx, fy * y * r + cy
-        means2d[i, 0], means2d[i, 1] = u, v
-        conics[i, 0], conics[i, 1], conics[i, 2] = cyy * inv_det, -raw_xy * inv_det, cxx * inv_det
-        opac2d[i] = opac
-        depths[i] = z
-        if not opac >= ALPHA_MIN:
-            continue
-        # alpha >= 1/255 inside d^T cov^-1 d <= 2 log(255 o): its bounding box
-        r2 = 2.0 * math.log(max(opac * 255.0, 1.0))
-        ex, ey = math.sqrt(r2 * cxx), math.sqrt(r2 * cyy)
-        extents[i, 0], extents[i, 1] = ex, ey
-        if u + ex < 0.5 or u - ex > width - 0.5 or v + ey < 0.5 or v - ey > height - 0.5:
-            continue
-        visible[i] = 1
-        dx, dy, dz = m0 - centres[b, 0], m1 - centres[b, 1], m2 - centres[b, 2]
-        if degree > 0:
-            norm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
-            dx, dy, dz = dx / norm, dy / norm, dz / norm
-        fill_basis(dx, dy, dz, degree, basis[i])
-        for ch in range(3):
-            raw = 0.0
-            for k in range(num_coef):
-                raw += basis[i, k] * sh[n, k, ch]
-            colors[i, ch] = max(raw + 0.5, 0.0)
+    num_pairs = pair_pose.shape[0]
+    per_chunk = (num_pairs + num_chunks - 1) // num_chunks
+    for chunk in prange(num_chunks):
+        basis = np.empty(16)
+        for i in range(chunk * per_chunk, min(num_pairs, (chunk + 1) * per_chunk)):
+            b, n = pair_pose[i], pair_gauss[i]
+            visible[i] = 0
+            m0, m1, m2 = means[n, 0], means[n, 1], means[n, 2]
+            x = poses[b, 0, 0] * m0 + poses[b, 0, 1] * m1 + poses[b, 0, 2] * m2 + poses[b, 0, 3]
+            y = poses[b, 1, 0] * m0 + poses[b, 1, 1] * m1 + poses[b, 1, 2] * m2 + poses[b, 1, 3]
+            z = poses[b, 2, 0] * m0 + poses[b, 2, 1] * m1 + poses[b, 2, 2] * m2 + poses[b, 2, 3]
+            if not (z > near and z < far):
+                continue
+            r = 1.0 / z
+            ux = min(max(x * r, lx_min), lx_max)
+            uy = min(max(y * r, ly_min), ly_max)
+            fr, gr = fx * r, fy * r
+            t00 = fr * (poses[b, 0, 0] - ux * poses[b, 2, 0])
+            t01 = fr * (poses[b, 0, 1] - ux * poses[b, 2, 1])
+            t02 = fr * (poses[b, 0, 2] - ux * poses[b, 2, 2])
+            t10 = gr * (poses[b, 1, 0] - uy * poses[b, 2, 0])
+            t11 = gr * (poses[b, 1, 1] - uy * poses[b, 2, 1])
+            t12 = gr * (poses[b, 1, 2] - uy * poses[b, 2, 2])
+            q00, q01, q02, q10, q11, q12, q20, q21, q22, _ = _rotation(quats[n, 0], quats[n, 1], quats[n, 2], quats[n, 3])
+            s0, s1, s2 = scales[n, 0], scales[n, 1], scales[n, 2]
+            # A = T rot diag(s)
+            a00 = (t00 * q00 + t01 * q10 + t02 * q20) * s0
+            a01 = (t00 * q01 + t01 * q11 + t02 * q21) * s1
+            a02 = (t00 * q02 + t01 * q12 + t02 * q22) * s2
+            a10 = (t10 * q00 + t11 * q10 + t12 * q20) * s0
+            a11 = (t10 * q01 + t11 * q11 + t12 * q21) * s1
+            a12 = (t10 * q02 + t11 * q12 + t12 * q22) * s2
+            raw_xx = a00 * a00 + a01 * a01 + a02 * a02
+            raw_xy = a00 * a10 + a01 * a11 + a02 * a12
+            raw_yy = a10 * a10 + a11 * a11 + a12 * a12
+            cxx, cyy = raw_xx + eps2d, raw_yy + eps2d
+            det = cxx * cyy - raw_xy * raw_xy
+            if not det > 0.0:
+                continue
+            inv_det = 1.0 / det
+            opac = opacities[n]
+            if antialiased:
+                opac *= math.sqrt(max((raw_xx * raw_yy - raw_xy * raw_xy) * inv_det, 0.0))
+            u, v = fx * x * r + cx, fy * y * r + cy
+            means2d[i, 0], means2d[i, 1] = u, v
+            conics[i, 0], conics[i, 1], conics[i, 2] = cyy * inv_det, -raw_xy * inv_det, cxx * inv_det
+            opac2d[i] = opac
+            depths[i] = z
+            if not opac >= ALPHA_MIN:
+                continue
+            # alpha >= 1/255 inside d^T cov^-1 d <= 2 log(255 o): its bounding box
+            r2 = 2.0 * math.log(max(opac * 255.0, 1.0))
+            ex, ey = math.sqrt(r2 * cxx), math.sqrt(r2 * cyy)
+            extents[i, 0], extents[i, 1] = ex, ey
+            if u + ex < 0.5 or u - ex > width - 0.5 or v + ey < 0.5 or v - ey > height - 0.5:
+                continue
+            visible[i] = 1
+            dx, dy, dz = m0 - centres[b, 0], m1 - centres[b, 1], m2 - centres[b, 2]
+            if degree > 0:
+                norm = max(math.sqrt(dx * dx + dy * dy + dz * dz), 1e-12)
+                dx, dy, dz = dx / norm, dy / norm, dz / norm
+            fill_basis(dx, dy, dz, degree, basis)
+            for ch in range(3):
+                raw = 0.0
+                for k in range(num_coef):
+                    raw += basis[k] * sh[n, k, ch]
+                colors[i, ch] = max(raw + 0.5, 0.0)
 
 
 @njit(cache=True, inline="always")
@@ -323,6 +328,15 @@ def project_pairs_backward(
                 acc[b, 13] -= dd1
                 acc[b, 14] -= dd2
             d_means[i, 0], d_means[i, 1], d_means[i, 2] = dm0, dm1, dm2
+
+
+@njit(cache=True)
+def gather_rows(rows, index, out):
+    """``out[i] = rows[index[i]]`` for ``rows [N, k]`` (any float dtype) into ``out [M, k]`` (float64)."""
+    for i in range(index.shape[0]):
+        n = index[i]
+        for j in range(rows.shape[1]):
+            out[i, j] = rows[n, j]
 
 
 @njit(cache=True)

@@ -1,8 +1,9 @@
 """Tile binning and per-pixel front-to-back compositing in numba, forward and hand-written backward.
 
 Binning: every visible pair is listed once per tile whose pixel centres its alpha >= 1/255
-ellipse reaches; the pairs are visited in depth order and a stable counting sort by tile keeps each
-tile's list front to back. Compositing runs one tile per iteration of a parallel loop and, per
+ellipse reaches, in one pass: each pair gets as many slots as its bounding box has tiles, the
+slots in depth order, and a stable counting sort of the used slots by tile keeps each tile's list
+front to back. Compositing runs one tile per iteration of a parallel loop and, per
 pixel (centre ``(x + 0.5, y + 0.5)``), walks the tile's list as the 3DGS rasterizer does::
 
     alpha_k = min(0.99, o_k exp(-sigma_k))     skipped below 1/255
@@ -70,32 +71,28 @@ def _touches(mx, my, a, b, c, limit, x0, y0, tile_size):
 
 
 @njit(cache=True, parallel=True)
-def count_tiles(order, means2d, conics, opac2d, extents, tile_size, width, height, counts):
-    """``counts[j]``: tiles reached by pair ``order[j]``."""
-    for j in prange(order.shape[0]):
-        i = order[j]
-        mx, my, a, b, c = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2]
-        limit = math.log(255.0 * opac2d[i])
-        tx0, tx1, ty0, ty1 = _tile_rect(mx, my, extents[i, 0], extents[i, 1], tile_size, width, height)
-        count = 0
-        for ty in range(ty0, ty1 + 1):
-            for tx in range(tx0, tx1 + 1):
-                if _touches(mx, my, a, b, c, limit, tx * tile_size, ty * tile_size, tile_size):
-                    count += 1
-        counts[j] = count
+def tile_slots(means2d, extents, tile_size, width, height, slots):
+    """``slots [M]``: the number of tiles in each pair's box ``mean +- extent`` (at least the tiles it reaches)."""
+    for i in prange(means2d.shape[0]):
+        tx0, tx1, ty0, ty1 = _tile_rect(means2d[i, 0], means2d[i, 1], extents[i, 0], extents[i, 1], tile_size, width,
+                                        height)
+        slots[i] = (tx1 - tx0 + 1) * (ty1 - ty0 + 1)
 
 
 @njit(cache=True, parallel=True)
-def list_tiles(order, pair_pose, means2d, conics, opac2d, extents, tile_size, tiles_x, tiles_y, width, height, offsets,
+def list_tiles(pair_pose, means2d, conics, opac2d, extents, tile_size, tiles_x, tiles_y, width, height, slot_start,
                tile_of, pair_of):
-    """Entries ``offsets[j] ..`` of ``tile_of`` / ``pair_of`` [R]: the tiles of pair ``order[j]`` (as :func:`count_tiles`)."""
+    """Slots ``slot_start[i] ..`` (as many as :func:`tile_slots` gave) of ``tile_of`` / ``pair_of [S]``: the
+    tiles that pair ``i`` reaches (its ellipse meets a pixel centre, :func:`_touches`), then -1 in
+    ``tile_of`` for the slots of its box that it does not reach. One pass over the pairs, in their order
+    (the slots may be in another: the caller orders them by depth)."""
     per_image = tiles_x * tiles_y
-    for j in prange(order.shape[0]):
-        i = order[j]
+    for i in prange(means2d.shape[0]):
         mx, my, a, b, c = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2]
         limit = math.log(255.0 * opac2d[i])
         tx0, tx1, ty0, ty1 = _tile_rect(mx, my, extents[i, 0], extents[i, 1], tile_size, width, height)
-        out = offsets[j]
+        out = slot_start[i]
+        end = out + (tx1 - tx0 + 1) * (ty1 - ty0 + 1)
         base = pair_pose[i] * per_image
         for ty in range(ty0, ty1 + 1):
             for tx in range(tx0, tx1 + 1):
@@ -103,22 +100,26 @@ def list_tiles(order, pair_pose, means2d, conics, opac2d, extents, tile_size, ti
                     tile_of[out] = base + ty * tiles_x + tx
                     pair_of[out] = i
                     out += 1
+        for r in range(out, end):
+            tile_of[r] = -1
 
 
 @njit(cache=True)
 def sort_by_tile(tile_of, pair_of, num_tiles, tile_start, listed_pair):
-    """Stable counting sort of the entries by tile: ``listed_pair [R]``, tile ``t`` at
-    ``tile_start[t] .. tile_start[t + 1]`` (``tile_start [num_tiles + 1]``)."""
+    """Stable counting sort of the used slots (``tile_of >= 0``) by tile: ``listed_pair [R]`` (``R`` <=
+    the slots), tile ``t`` at ``tile_start[t] .. tile_start[t + 1]`` (``tile_start [num_tiles + 1]``)."""
     tile_start[:] = 0
     for r in range(tile_of.shape[0]):
-        tile_start[tile_of[r] + 1] += 1
+        if tile_of[r] >= 0:
+            tile_start[tile_of[r] + 1] += 1
     for t in range(num_tiles):
         tile_start[t + 1] += tile_start[t]
     cursor = tile_start[:num_tiles].copy()
     for r in range(tile_of.shape[0]):
         t = tile_of[r]
-        listed_pair[cursor[t]] = pair_of[r]
-        cursor[t] += 1
+        if t >= 0:
+            listed_pair[cursor[t]] = pair_of[r]
+            cursor[t] += 1
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
