@@ -184,17 +184,17 @@ class RenderGaussians(torch.autograd.Function):
         tile_start, listed_pair = bin_pairs(proj.means2d, proj.conics, proj.opacities, proj.depths, proj.extents,
                                             proj.pose_index, pose_np.shape[0], view)
         real = _NUMPY_DTYPE[dtype]
-        screen = [a.astype(real, copy=False) for a in (proj.means2d, proj.conics, proj.opacities, proj.colors,
-                                                        proj.depths)]
-        screen.append(rk.row_reach(proj.conics, proj.opacities))
+        fragments = np.empty((listed_pair.shape[0], rk.FRAGMENT), real)
+        rk.pack_fragments(listed_pair, proj.means2d, proj.conics, proj.opacities, proj.colors, proj.depths,
+                          rk.row_reach(proj.conics, proj.opacities), fragments)
         bg = _np(background).astype(real)
         tiles_x, tiles_y = view.tiles
         B, H, W = pose_np.shape[0], view.height, view.width
         out, walked = np.empty((B, H, W, 5), real), np.empty((B, H, W), np.int32)
         rgb, depth, alpha = np.empty((B, H, W, 3), real), np.empty((B, H, W), real), np.empty((B, H, W), real)
-        rk.composite_forward(tile_start, listed_pair, *screen, bg, view.tile_size, tiles_x, tiles_y, W, H, real, out,
+        rk.composite_forward(tile_start, fragments, bg, view.tile_size, tiles_x, tiles_y, W, H, real, out,
                              walked, rgb, depth, alpha)
-        ctx.state = (proj, tile_start, listed_pair, screen, bg, out, walked, depth, pose_np, view)
+        ctx.state = (proj, tile_start, listed_pair, fragments, bg, out, walked, depth, pose_np, view)
         inputs = (means, quats, scales, opacities, sh, poses, background)
         ctx.shapes, ctx.dtypes = tuple(t.shape for t in inputs), tuple(t.dtype for t in inputs)
         num_visible = torch.tensor(proj.pose_index.shape[0])
@@ -208,14 +208,14 @@ class RenderGaussians(torch.autograd.Function):
 
     @staticmethod
     def _backward(ctx, g_rgb, g_depth, g_alpha):
-        proj, tile_start, listed_pair, screen, bg, out, walked, depth, pose_np, view = ctx.state
+        proj, tile_start, listed_pair, fragments, bg, out, walked, depth, pose_np, view = ctx.state
         real = out.dtype.type
         grads_out = [np.zeros(shape, real) if g is None else _np(g.to(torch.from_numpy(out).dtype))
                      for g, shape in ((g_rgb, out.shape[:3] + (3,)), (g_depth, out.shape[:3]), (g_alpha, out.shape[:3]))]
         tiles_x, tiles_y = view.tiles
         grad_listed = np.empty((listed_pair.shape[0], rk.GRADIENT), real)
         grad_bg = np.empty((tile_start.shape[0] - 1, 3), real)
-        rk.composite_backward(tile_start, listed_pair, *screen, bg, view.tile_size, tiles_x, tiles_y, view.width,
+        rk.composite_backward(tile_start, fragments, bg, view.tile_size, tiles_x, tiles_y, view.width,
                               view.height, real, out, walked, depth, *grads_out, grad_listed, grad_bg)
         g_pairs = np.zeros((proj.pose_index.shape[0], rk.GRADIENT))
         pk.scatter_rows(grad_listed, listed_pair, g_pairs)

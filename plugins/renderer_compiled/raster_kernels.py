@@ -122,6 +122,24 @@ def sort_by_tile(tile_of, pair_of, num_tiles, tile_start, listed_pair):
             cursor[t] += 1
 
 
+FRAGMENT = 12  # per listed entry: mean x, y, conic a, b, c, opacity, colour r, g, b, depth, row reach, (padding)
+
+
+@njit(cache=True, parallel=True)
+def pack_fragments(listed_pair, means2d, conics, opac2d, colors, depths, reach, fragments):
+    """``fragments [R, FRAGMENT]`` (the compositing dtype): the screen-space values of each listed entry's
+    pair, copied in list order, so that the compositing loops read them sequentially (one record,
+    not six scattered arrays, per fragment). The row reach (:func:`row_reach`) is rounded up by
+    ``1e-5`` relative: visiting a row more is harmless (the alpha test decides), one less is not."""
+    for r in prange(listed_pair.shape[0]):
+        i = listed_pair[r]
+        fragments[r, 0], fragments[r, 1] = means2d[i, 0], means2d[i, 1]
+        fragments[r, 2], fragments[r, 3], fragments[r, 4] = conics[i, 0], conics[i, 1], conics[i, 2]
+        fragments[r, 5], fragments[r, 6], fragments[r, 7] = opac2d[i], colors[i, 0], colors[i, 1]
+        fragments[r, 8], fragments[r, 9] = colors[i, 2], depths[i]
+        fragments[r, 10], fragments[r, 11] = reach[i] * (1.0 + 1e-5), 0.0
+
+
 @njit(cache=True, inline="always", fastmath={"contract"})
 def _exp_neg(sigma, real):
     """``exp(-sigma)`` for ``0 <= sigma <= SIGMA_CAP`` in the precision of ``real`` (relative error:
@@ -205,8 +223,8 @@ def _all_stopped(stop, count):
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"})
-def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, background, tile_size,
-                      tiles_x, tiles_y, width, height, real, out, walked, rgb, depth_out, alpha_out):
+def composite_forward(tile_start, fragments, background, tile_size, tiles_x, tiles_y, width, height, real, out, walked,
+                      rgb, depth_out, alpha_out):
     """``out [B, H, W, 5]`` (``real``): accumulated colour, depth and alpha (kept for the backward pass);
     ``walked [B, H, W]`` (int32): the list position at which each pixel stopped early (the list length
     when it did not); the render itself, ``rgb [B, H, W, 3] = colour + (1 - alpha) background``,
@@ -214,8 +232,8 @@ def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, 
     [B, H, W]`` (written here, so that no tensor code assembles them). Every pixel is written, those of
     tiles without pairs too.
 
-    The screen-space arrays are in ``real`` (float32 or float64), and so is the arithmetic; ``reach
-    [M]`` (float64): see :func:`row_reach`. Fragment-major within a tile: each listed pair updates
+    ``fragments [R, FRAGMENT]`` (``real``, see :func:`pack_fragments`): the listed pairs, tile by tile,
+    and the arithmetic is in ``real`` (float32 or float64). Fragment-major within a tile: each listed pair updates
     the tile's pixels in the rows that its ``alpha >= 1/255`` ellipse spans (contiguous in the
     row-major tile state), branch-free (selects instead of ``if``) so that the loop runs on SIMD
     lanes; the per-pixel decisions are those of a per-pixel walk of the list.
@@ -237,17 +255,17 @@ def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, 
                 stop[(py - py0) * tile_size + (px - px0)] = count  # count: not stopped
         for k in range(count):
             k32 = np.int32(k)
-            i = listed_pair[start + k]
-            row0, row1 = _ellipse_rows(float(means2d[i, 1]), reach[i], py0, py1)
+            e = start + k
+            row0, row1 = _ellipse_rows(float(fragments[e, 1]), float(fragments[e, 10]), py0, py1)
             if row1 < row0:
                 continue
             # unsigned indices: no negative-index wrap-around test, so the loop vectorizes (views would cost
             # two reference-count updates each per fragment)
             lo, hi = np.uint64((row0 - py0) * tile_size), np.uint64((row1 - py0 + 1) * tile_size)
-            mx, my = means2d[i, 0] - real(px0), means2d[i, 1] - real(py0)
-            a, bb, c, o = conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            mx, my = fragments[e, 0] - real(px0), fragments[e, 1] - real(py0)
+            a, bb, c, o = fragments[e, 2], fragments[e, 3], fragments[e, 4], fragments[e, 5]
             ha, hc = half * a, half * c
-            col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
+            col_r, col_g, col_b, depth = fragments[e, 6], fragments[e, 7], fragments[e, 8], fragments[e, 9]
             for j in range(lo, hi):
                 dx, dy = xs[j] - mx, ys[j] - my
                 sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
@@ -282,15 +300,15 @@ def composite_forward(tile_start, listed_pair, means2d, conics, opac2d, colors, 
 
 
 @njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
-def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors, depths, reach, background, tile_size,
-                       tiles_x, tiles_y, width, height, real, out, walked, depth_out, g_rgb, g_depth, g_alpha, grad_listed,
-                       grad_background):
+def composite_backward(tile_start, fragments, background, tile_size, tiles_x, tiles_y, width, height, real, out, walked,
+                       depth_out, g_rgb, g_depth, g_alpha, grad_listed, grad_background):
     """``grad_listed [R, GRADIENT]`` (``real``, every row written): the gradient of each listed (tile,
-    pair) entry, and ``grad_background [tiles, 3]`` (``real``) each tile's part of the background's,
-    from the gradients of :func:`composite_forward`'s render ``g_rgb [B, H, W, 3]``, ``g_depth``,
-    ``g_alpha [B, H, W]`` (zeros for an output without gradient), first turned into the gradient of
-    its ``out`` per pixel. Then the same branch-free fragment-major walk, each pair's gradient
-    summed over the tile's pixels in registers (``reassoc``: those sums may be vectorized). The part
+    pair) entry (``fragments`` as in :func:`composite_forward`), and ``grad_background [tiles, 3]``
+    (``real``) each tile's part of the background's, from the gradients of
+    :func:`composite_forward`'s render ``g_rgb [B, H, W, 3]``, ``g_depth``, ``g_alpha [B, H, W]``
+    (zeros for an output without gradient), first turned into the gradient of its ``out`` per pixel.
+    Then the same branch-free fragment-major walk, each pair's gradient summed over the tile's
+    pixels in registers (``reassoc``: those sums may be vectorized). The part
     of ``out . g`` behind a fragment is ``out . g`` less the running sum of the fragments before it."""
     pixels = tile_size * tile_size
     xs, ys = _pixel_offsets(tile_size, real)
@@ -333,16 +351,15 @@ def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors,
         grad_background[t, 0], grad_background[t, 1], grad_background[t, 2] = bg_gr, bg_gg, bg_gb
         for k in range(last):
             k32 = np.int32(k)
-            i = listed_pair[start + k]
-            row = grad_listed[start + k]
-            row0, row1 = _ellipse_rows(float(means2d[i, 1]), reach[i], py0, py1)
+            e = start + k
+            row0, row1 = _ellipse_rows(float(fragments[e, 1]), float(fragments[e, 10]), py0, py1)
             if row1 < row0:
                 continue
             lo, hi = np.uint64((row0 - py0) * tile_size), np.uint64((row1 - py0 + 1) * tile_size)  # as in the forward
-            mx, my = means2d[i, 0] - real(px0), means2d[i, 1] - real(py0)
-            a, bb, c, o = conics[i, 0], conics[i, 1], conics[i, 2], opac2d[i]
+            mx, my = fragments[e, 0] - real(px0), fragments[e, 1] - real(py0)
+            a, bb, c, o = fragments[e, 2], fragments[e, 3], fragments[e, 4], fragments[e, 5]
             ha, hc = half * a, half * c
-            col_r, col_g, col_b, depth = colors[i, 0], colors[i, 1], colors[i, 2], depths[i]
+            col_r, col_g, col_b, depth = fragments[e, 6], fragments[e, 7], fragments[e, 8], fragments[e, 9]
             # sums over the pixels: weights . grads, d/dopacity, d_sigma times dx, dy, dx^2, dx dy, dy^2
             s_r = s_g = s_b = s_d = s_o = s_x = s_y = s_xx = s_xy = s_yy = zero
             for j in range(lo, hi):
@@ -373,6 +390,6 @@ def composite_backward(tile_start, listed_pair, means2d, conics, opac2d, colors,
                 s_yy += d_sigma * dy * dy
                 trans[j] = tr * keep if live else tr
             # d = pixel - mean: d sigma / d mean = -(conic d)
-            row[0], row[1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
-            row[2], row[3], row[4] = half * s_xx, s_xy, half * s_yy
-            row[5], row[6], row[7], row[8], row[9] = s_o, s_r, s_g, s_b, s_d
+            grad_listed[e, 0], grad_listed[e, 1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
+            grad_listed[e, 2], grad_listed[e, 3], grad_listed[e, 4] = half * s_xx, s_xy, half * s_yy
+            grad_listed[e, 5], grad_listed[e, 6], grad_listed[e, 7], grad_listed[e, 8], grad_listed[e, 9] = s_o, s_r, s_g, s_b, s_d
