@@ -144,19 +144,20 @@ def pack_fragments(listed_pair, means2d, conics, opac2d, colors, depths, reach, 
 def _exp_neg(sigma, real):
     """``exp(-sigma)`` for ``0 <= sigma <= SIGMA_CAP`` in the precision of ``real`` (relative error:
     float64 < 1e-15; float32 < 2e-6, the three squarings multiplying the rounding by 8):
-    ``exp(-sigma / 8)^8``, the inner factor by its Taylor series about ``sigma / 8 = 3/8`` (14 terms in float64, 9 in float32). No library call, so the loops over
-    a tile's pixels vectorize (a call to ``exp`` would not)."""
+    ``exp(-sigma / 8)^8``, the inner factor a polynomial in ``x = sigma / 8 - 3/8``: in float64 its
+    Taylor series (14 terms), in float32 a degree-6 fit (7 terms; the relative-weighted least-squares
+    Chebyshev fit of ``exp(-(x + 3/8))`` on ``|x| <= 3/8``, in powers of ``x``), two terms fewer than
+    the series needs. No library call, so the loops over a tile's pixels vectorize (a call to
+    ``exp`` would not)."""
     x = sigma * real(0.125) - real(0.375)
     if real(1.0) + real(1e-10) == real(1.0):  # float32 (a constant: the compiler drops the other branch)
-        p = real(1.7045865049379273e-05)
-        p = p * x - real(0.00013636692039503418)
-        p = p * x + real(0.0009545684427652392)
-        p = p * x - real(0.005727410656591435)
-        p = p * x + real(0.028637053282957178)
-        p = p * x - real(0.11454821313182871)
-        p = p * x + real(0.3436446393954861)
-        p = p * x - real(0.6872892787909722)
-        p = p * x + real(0.6872892787909722)
+        p = real(0.0009497848167316822)
+        p = p * x - real(0.005760717502733511)
+        p = p * x + real(0.028638645339577485)
+        p = p * x - real(0.11454590462661626)
+        p = p * x + real(0.34364454573478936)
+        p = p * x - real(0.6872893183596708)
+        p = p * x + real(0.6872892795526196)
     else:
         p = real(-1.1037208656681735e-10)
         p = p * x + real(1.4348371253686255e-09)
