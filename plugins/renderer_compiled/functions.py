@@ -75,33 +75,15 @@ def camera_centres(poses: np.ndarray) -> np.ndarray:
     return -np.einsum("bij,bi->bj", R, t)
 
 
-def float64_rows(pair_gauss: np.ndarray, gaussians: tuple[np.ndarray, ...]) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """(row of each pair ``[M]``, the Gaussian arrays as float64) for the projection kernels.
-
-    Those kernels are compiled for float64 only (each dtype costs a compile of tens of seconds):
-    float64 maps are passed as they are (rows: ``pair_gauss``); others as the float64 rows of the
-    candidate pairs (rows ``0 .. M-1``), gathered once per render and kept for the backward pass.
-    """
-    if all(g.dtype == np.float64 for g in gaussians):
-        return pair_gauss, gaussians
-    rows = []
-    for g in gaussians:
-        flat = g.reshape(g.shape[0], -1)
-        out = np.empty((pair_gauss.shape[0], flat.shape[1]))
-        pk.gather_rows(flat, pair_gauss, out)
-        rows.append(out.reshape((pair_gauss.shape[0],) + g.shape[1:]))
-    return np.arange(pair_gauss.shape[0]), tuple(rows)
-
-
 @dataclass
 class Projection:
     """The visible (pose, Gaussian) pairs ``[M]`` of a render, ordered by pose, then Gaussian.
 
     Screen space (float64): ``means2d [M, 2]``, ``conics [M, 3]``, ``opacities [M]``, ``colors [M, 3]``,
     ``depths [M]``, ``extents [M, 2]`` (half sizes of the alpha >= 1/255 box). ``pose_index``,
-    ``gaussian_index [M]``: the pair's pose and Gaussian; ``rows [M]`` its row in ``gaussians`` (the
-    map's arrays in float64, see :func:`float64_rows`), ``degree`` the SH degree, ``centres [B, 3]``
-    the camera centres: what the backward pass needs.
+    ``gaussian_index [M]``: the pair's pose and Gaussian; ``gaussians`` the map's arrays (its own
+    dtype), ``degree`` the SH degree, ``centres [B, 3]`` the camera centres: what the backward pass
+    needs.
     """
 
     means2d: np.ndarray
@@ -112,7 +94,6 @@ class Projection:
     extents: np.ndarray
     pose_index: np.ndarray
     gaussian_index: np.ndarray
-    rows: np.ndarray
     gaussians: tuple[np.ndarray, ...]
     degree: int
     centres: np.ndarray
@@ -128,7 +109,6 @@ def project(m, q, s, o, c, poses: np.ndarray, view: View) -> Projection:
                   view.near, view.far, gain_x, gain_y, slack, keep)
     # contiguous: np.nonzero's are strided views (contiguous only for <= 1 pair), a second specialisation
     pair_pose, pair_gauss = (np.ascontiguousarray(a) for a in np.nonzero(keep))
-    row_of, gaussians = float64_rows(pair_gauss, (m, q, s, o, c))
     num = pair_pose.shape[0]
     means2d, conics = np.empty((num, 2)), np.empty((num, 3))
     opac2d, depths = np.empty(num), np.empty(num)
@@ -137,13 +117,13 @@ def project(m, q, s, o, c, poses: np.ndarray, view: View) -> Projection:
     degree = {1: 0, 4: 1, 9: 2, 16: 3}[c.shape[1]]
     chunks = max(1, min(numba.get_num_threads(), num))
     pk.project_pairs(
-        pair_pose, row_of, *gaussians, degree, poses, centres,
+        pair_pose, pair_gauss, m, q, s, o, c, degree, poses, centres,
         view.fx, view.fy, view.cx, view.cy, *view.limits, view.width, view.height, view.near, view.far,
         view.eps2d, view.antialiased, chunks, means2d, conics, opac2d, depths, colors, extents, visible,
     )
     kept = np.flatnonzero(visible)
     return Projection(means2d[kept], conics[kept], opac2d[kept], colors[kept], depths[kept], extents[kept],
-                      pair_pose[kept], pair_gauss[kept], row_of[kept], gaussians, degree, centres)
+                      pair_pose[kept], pair_gauss[kept], (m, q, s, o, c), degree, centres)
 
 
 def project_backward(proj: Projection, g_pairs: np.ndarray, poses: np.ndarray, view: View, gaussian_grads: bool):
@@ -157,7 +137,7 @@ def project_backward(proj: Projection, g_pairs: np.ndarray, poses: np.ndarray, v
     d_opac, d_sh = np.empty(num), np.empty((num, num_coef, 3))
     d_pose_chunks = np.zeros((chunks, poses.shape[0], 15))
     pk.project_pairs_backward(
-        proj.pose_index, proj.rows, *proj.gaussians, proj.degree, poses, proj.centres, view.fx, view.fy, *view.limits,
+        proj.pose_index, proj.gaussian_index, *proj.gaussians, proj.degree, poses, proj.centres, view.fx, view.fy, *view.limits,
         view.eps2d, view.antialiased, g_pairs, gaussian_grads, chunks, d_means, d_quats, d_scales, d_opac, d_sh,
         d_pose_chunks,
     )

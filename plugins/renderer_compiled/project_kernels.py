@@ -9,9 +9,9 @@ Per pair (``W, t``: the pose; ``m, q, s, o``: the Gaussian; ``c = -W^T t`` the c
     u = fx x r + cx, v = fy y r + cy  opacity = o [* sqrt(det(A A^T) / det(cov)) if antialiased]
     colour = max(SH(m - c) + 0.5, 0)  depth = z
 
-the same formulas as ``renderer=torch`` (gsplat's conventions). The projection kernels take
-float64 arrays only (the caller converts the candidate pairs of a float32 map: one compile instead
-of two), ``cull_pairs`` the map's own dtype; one pair per loop iteration; the backward is their chain rule, per
+the same formulas as ``renderer=torch`` (gsplat's conventions). The kernels read the map in its
+own dtype and compute in float64 (each value read goes through ``float``: float32 arithmetic
+would otherwise creep in); one pair per loop iteration; the backward is their chain rule, per
 pair, with the pose gradient summed per chunk of pairs (one chunk per loop iteration, so the
 parallel loop has no shared accumulator).
 """
@@ -98,7 +98,7 @@ def project_pairs(
         for i in range(chunk * per_chunk, min(num_pairs, (chunk + 1) * per_chunk)):
             b, n = pair_pose[i], pair_gauss[i]
             visible[i] = 0
-            m0, m1, m2 = means[n, 0], means[n, 1], means[n, 2]
+            m0, m1, m2 = float(means[n, 0]), float(means[n, 1]), float(means[n, 2])
             x = poses[b, 0, 0] * m0 + poses[b, 0, 1] * m1 + poses[b, 0, 2] * m2 + poses[b, 0, 3]
             y = poses[b, 1, 0] * m0 + poses[b, 1, 1] * m1 + poses[b, 1, 2] * m2 + poses[b, 1, 3]
             z = poses[b, 2, 0] * m0 + poses[b, 2, 1] * m1 + poses[b, 2, 2] * m2 + poses[b, 2, 3]
@@ -114,8 +114,9 @@ def project_pairs(
             t10 = gr * (poses[b, 1, 0] - uy * poses[b, 2, 0])
             t11 = gr * (poses[b, 1, 1] - uy * poses[b, 2, 1])
             t12 = gr * (poses[b, 1, 2] - uy * poses[b, 2, 2])
-            q00, q01, q02, q10, q11, q12, q20, q21, q22, _ = _rotation(quats[n, 0], quats[n, 1], quats[n, 2], quats[n, 3])
-            s0, s1, s2 = scales[n, 0], scales[n, 1], scales[n, 2]
+            qw, qx, qy, qz = float(quats[n, 0]), float(quats[n, 1]), float(quats[n, 2]), float(quats[n, 3])
+            q00, q01, q02, q10, q11, q12, q20, q21, q22, _ = _rotation(qw, qx, qy, qz)
+            s0, s1, s2 = float(scales[n, 0]), float(scales[n, 1]), float(scales[n, 2])
             # A = T rot diag(s)
             a00 = (t00 * q00 + t01 * q10 + t02 * q20) * s0
             a01 = (t00 * q01 + t01 * q11 + t02 * q21) * s1
@@ -131,7 +132,7 @@ def project_pairs(
             if not det > 0.0:
                 continue
             inv_det = 1.0 / det
-            opac = opacities[n]
+            opac = float(opacities[n])
             if antialiased:
                 opac *= math.sqrt(max((raw_xx * raw_yy - raw_xy * raw_xy) * inv_det, 0.0))
             u, v = fx * x * r + cx, fy * y * r + cy
@@ -156,7 +157,7 @@ def project_pairs(
             for ch in range(3):
                 raw = 0.0
                 for k in range(num_coef):
-                    raw += basis[k] * sh[n, k, ch]
+                    raw += basis[k] * float(sh[n, k, ch])
                 colors[i, ch] = max(raw + 0.5, 0.0)
 
 
@@ -198,7 +199,7 @@ def project_pairs_backward(
             w00, w01, w02 = poses[b, 0, 0], poses[b, 0, 1], poses[b, 0, 2]
             w10, w11, w12 = poses[b, 1, 0], poses[b, 1, 1], poses[b, 1, 2]
             w20, w21, w22 = poses[b, 2, 0], poses[b, 2, 1], poses[b, 2, 2]
-            m0, m1, m2 = means[n, 0], means[n, 1], means[n, 2]
+            m0, m1, m2 = float(means[n, 0]), float(means[n, 1]), float(means[n, 2])
             x = w00 * m0 + w01 * m1 + w02 * m2 + poses[b, 0, 3]
             y = w10 * m0 + w11 * m1 + w12 * m2 + poses[b, 1, 3]
             z = w20 * m0 + w21 * m1 + w22 * m2 + poses[b, 2, 3]
@@ -210,9 +211,9 @@ def project_pairs_backward(
             e00, e01, e02 = w00 - ux * w20, w01 - ux * w21, w02 - ux * w22  # T0 / (fx r)
             e10, e11, e12 = w10 - uy * w20, w11 - uy * w21, w12 - uy * w22  # T1 / (fy r)
             t00, t01, t02, t10, t11, t12 = fr * e00, fr * e01, fr * e02, gr * e10, gr * e11, gr * e12
-            qw, qx, qy, qz = quats[n, 0], quats[n, 1], quats[n, 2], quats[n, 3]
+            qw, qx, qy, qz = float(quats[n, 0]), float(quats[n, 1]), float(quats[n, 2]), float(quats[n, 3])
             q00, q01, q02, q10, q11, q12, q20, q21, q22, qnorm = _rotation(qw, qx, qy, qz)
-            s0, s1, s2 = scales[n, 0], scales[n, 1], scales[n, 2]
+            s0, s1, s2 = float(scales[n, 0]), float(scales[n, 1]), float(scales[n, 2])
             # Mq = rot diag(s), A = T Mq
             k00, k01, k02 = q00 * s0, q01 * s1, q02 * s2
             k10, k11, k12 = q10 * s0, q11 * s1, q12 * s2
@@ -242,7 +243,7 @@ def project_pairs_backward(
                 if ratio_raw > 0.0:
                     root = math.sqrt(ratio_raw)
                     d_opacity = g_opac * root
-                    d_ratio = g_opac * opacities[n] * 0.5 / root
+                    d_ratio = g_opac * float(opacities[n]) * 0.5 / root
                     d_xx += d_ratio * ((cyy - eps2d) - ratio_raw * cyy) * inv_det
                     d_yy += d_ratio * ((cxx - eps2d) - ratio_raw * cxx) * inv_det
                     d_xy -= d_ratio * 2.0 * raw_xy * (1.0 - ratio_raw) * inv_det
@@ -311,12 +312,12 @@ def project_pairs_backward(
             for ch in range(3):
                 raw = 0.0
                 for k in range(num_coef):
-                    raw += basis[k] * sh[n, k, ch]
+                    raw += basis[k] * float(sh[n, k, ch])
                 g_raw = g_pairs[i, 6 + ch] if raw > -0.5 else 0.0  # the clamp at 0 passes no gradient
                 for k in range(num_coef):
                     if gaussian_grads:
                         d_sh[i, k, ch] = basis[k] * g_raw
-                    d_basis[k] += sh[n, k, ch] * g_raw
+                    d_basis[k] += float(sh[n, k, ch]) * g_raw
             if degree > 0:
                 du0, du1, du2 = basis_gradient(vx, vy, vz, degree, d_basis)
                 radial = vx * du0 + vy * du1 + vz * du2
@@ -328,15 +329,6 @@ def project_pairs_backward(
                 acc[b, 13] -= dd1
                 acc[b, 14] -= dd2
             d_means[i, 0], d_means[i, 1], d_means[i, 2] = dm0, dm1, dm2
-
-
-@njit(cache=True)
-def gather_rows(rows, index, out):
-    """``out[i] = rows[index[i]]`` for ``rows [N, k]`` (any float dtype) into ``out [M, k]`` (float64)."""
-    for i in range(index.shape[0]):
-        n = index[i]
-        for j in range(rows.shape[1]):
-            out[i, j] = rows[n, j]
 
 
 @njit(cache=True)
