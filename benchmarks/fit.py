@@ -8,6 +8,10 @@ The fit runs as the CLI does (``python -m lsgsfw fit dataset=colmap ...``, one t
 the script prints wall time, training time, iterations, Gaussian count and held-out PSNR / SSIM.
 
     nice -n 19 python benchmarks/fit.py [--frames 60] [--iterations 1200] [--strategy adc] [FIT OVERRIDES...]
+
+With ``--photo-world PRESET[:WxH]`` the capture is that photo world instead (its database photos
+trained, its queries held out), and the held-out PSNR is also given against each query's
+database-day reference (``reference/``), raw and colour-matched (the photo world's map errors).
 """
 
 from __future__ import annotations
@@ -50,6 +54,38 @@ def build_capture(folder: Path, frames: int) -> Path:
     return folder
 
 
+def photo_world_config(spec: str, cache_dir: str | None, map_path: Path | None = None):
+    """The SyntheticUAVConfig of ``PRESET[:WxH]`` with world=photo (no map needed unless ``map_path``)."""
+    from omegaconf import OmegaConf
+
+    from lsgsfw.config import SyntheticUAVConfig
+
+    preset, _, size = spec.partition(":")
+    cfg = OmegaConf.structured(SyntheticUAVConfig(preset=preset, world="photo", map_required=map_path is not None))
+    if size:
+        cfg.image_width, cfg.image_height = (int(x) for x in size.lower().split("x"))
+    if cache_dir:
+        cfg.cache_dir = cache_dir
+    if map_path is not None:
+        cfg.map = str(map_path)
+    return cfg
+
+
+def photo_world_scores(spec: str, cache_dir: str | None, map_path: Path) -> dict:
+    """Held-out PSNR of ``map_path`` against the photo world's database-day references."""
+    from photo_world_ablation import reference_psnr
+
+    from lsgsfw.data import load_dataset
+    from lsgsfw.plugin import get_registry
+
+    dataset = load_dataset(photo_world_config(spec, cache_dir, map_path))
+    registry = get_registry()
+    raw = reference_psnr(dataset, registry.create("renderer", registry.default_config("renderer", "torch")))
+    meta = dataset.metadata["synthetic_uav"]
+    return {"held_out_psnr_vs_reference_raw": round(sum(raw) / len(raw), 3), "held_out_psnr_vs_reference_matched": meta["map_psnr_matched"],
+            "held_out_psnr_vs_photo_matched": meta["map_photo_psnr_matched"]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="flight frames; a third are held out")
@@ -57,11 +93,19 @@ def main() -> None:
     parser.add_argument("--strategy", default="adc", choices=("adc", "mcmc", "none"))
     parser.add_argument("--work", type=Path, default=Path("outputs/bench_fit"))
     parser.add_argument("--tag", default="", help="suffix of the run folder")
+    parser.add_argument("--photo-world", metavar="PRESET[:WxH]", default=None, help="fit this photo world instead of the stand-in")
+    parser.add_argument("--cache-dir", default=None, help="the photo world's dataset.cache_dir")
     parser.add_argument("overrides", nargs="*", help="more lsgsfw fit overrides (fit.sh_degree=1 ...)")
     args = parser.parse_args()
 
-    capture = build_capture(args.work / f"capture_small_{args.frames}", args.frames)
-    run_dir = args.work / f"run_{args.strategy}_{args.iterations}{args.tag}"
+    if args.photo_world:
+        from lsgsfw.data import load_dataset
+
+        capture = load_dataset(photo_world_config(args.photo_world, args.cache_dir)).root  # generated once, cached
+        run_dir = args.work / f"photo_{args.photo_world.replace(':', '_')}_{args.strategy}_{args.iterations}{args.tag}"
+    else:
+        capture = build_capture(args.work / f"capture_small_{args.frames}", args.frames)
+        run_dir = args.work / f"run_{args.strategy}_{args.iterations}{args.tag}"
     command = [sys.executable, "-m", "lsgsfw", "fit", "dataset=colmap", f"dataset.root={capture.absolute()}",
                f"hydra.run.dir={run_dir.absolute()}", f"fit.iterations={args.iterations}",
                f"fit.densify.strategy={args.strategy}", "num_threads=1", "progress=false", *args.overrides]
@@ -70,12 +114,13 @@ def main() -> None:
     wall = time.perf_counter() - start
     summary = json.loads((run_dir / "fit_summary.json").read_text())
     views = summary["num_database_views"]
+    scores = photo_world_scores(args.photo_world, args.cache_dir, run_dir / "map.ply") if args.photo_world else {}
     print(json.dumps({
         "capture": str(capture), "train_views": views, "held_out": summary["queries"]["count"],
         "strategy": args.strategy, "overrides": args.overrides, "iterations": summary["iterations"],
         "gaussians": summary["num_gaussians"], "wall_seconds": round(wall, 1), "train_seconds": summary["train_seconds"], "train_cpu_seconds": summary["train_cpu_seconds"],
         "held_out_psnr": summary["queries"]["psnr"], "held_out_ssim": summary["queries"]["ssim"],
-        "train_psnr": summary["database"]["psnr"], "densify_counts": summary["densify_counts"],
+        "train_psnr": summary["database"]["psnr"], "densify_counts": summary["densify_counts"], **scores,
     }, indent=1))
 
 

@@ -101,27 +101,33 @@ def psnr(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @torch.no_grad()
+def reference_psnr(dataset, renderer) -> list[float]:
+    """Raw PSNR (dB, whole image) of the map rendered at each query's pose against the query's
+    database-day reference (``ROOT/reference/``): the held-out score without colour matching."""
+    from lsgsfw.io.images import read_image
+
+    scene = dataset.load_scene()
+    out = []
+    for view in dataset.queries:
+        render = renderer.render(scene, view.camera, view.cam_from_world.to(scene.dtype)).rgb.clamp(0, 1).numpy().astype(np.float64)
+        reference = read_image(dataset.root / "reference" / Path(view.name).with_suffix(".png").name).numpy().astype(np.float64)
+        out.append(psnr(render, reference))
+    return out
+
+
 def fit_table(run_dir: Path) -> str:
     """The fit's numbers (its summary) and the map's PSNR at the query poses against the references,
     for the dataset and renderer of the run in ``run_dir``."""
     from omegaconf import OmegaConf
 
     from lsgsfw.data import load_dataset
-    from lsgsfw.io.images import read_image
     from lsgsfw.plugin import get_plugin_system
 
     cfg = OmegaConf.load(run_dir / "run_config.yaml")
-    registry = get_plugin_system().registry
     dataset = load_dataset(cfg.dataset)
     fit = json.loads((dataset.map_path.parent / "fit_summary.json").read_text())
     errors = json.loads(Path(dataset.metadata["synthetic_uav"]["map_errors_path"]).read_text())
-    renderer = registry.create("renderer", cfg.renderer)
-    scene = dataset.load_scene()
-    raw = []
-    for view in dataset.queries:
-        render = renderer.render(scene, view.camera, view.cam_from_world.to(scene.dtype)).rgb.clamp(0, 1).numpy().astype(np.float64)
-        reference = read_image(dataset.root / "reference" / Path(view.name).with_suffix(".png").name).numpy().astype(np.float64)
-        raw.append(psnr(render, reference))
+    raw = reference_psnr(dataset, get_plugin_system().registry.create("renderer", cfg.renderer))
     cpu = f"{fit['train_cpu_seconds']:.0f}" if "train_cpu_seconds" in fit else "-"
     challenging = sum(r["challenging"] for r in errors["queries"].values())
     return "\n".join([
@@ -132,7 +138,8 @@ def fit_table(run_dir: Path) -> str:
         f"| {np.mean(raw):.2f} dB | {errors['mean_psnr_matched']:.2f} dB | {fit['queries']['psnr']:.2f} dB | {errors['mean_photo_psnr_matched']:.2f} dB "
         f"| {challenging} of {len(errors['queries'])} |",
         f"({len(dataset.database)} database views trained, {len(dataset.queries)} query views held out, "
-        f"{dataset.queries[0].camera.width}x{dataset.queries[0].camera.height}; PSNR: mean over views)",
+        f"{dataset.queries[0].camera.width}x{dataset.queries[0].camera.height}; PSNR: mean over views; colour-matched: "
+        "per-channel gain and offset, over the pixels the map covers)",
     ])
 
 
