@@ -29,6 +29,7 @@ from omegaconf import OmegaConf
 from lsgsfw.config import EvalConfig
 from lsgsfw.data import load_dataset
 from lsgsfw.geometry import center_error, rotation_error_deg
+from lsgsfw.io.ply import read_ply
 from lsgsfw.plugin import get_plugin_system
 from lsgsfw.runtime import configure_process
 
@@ -46,6 +47,13 @@ def main(argv: list[str]) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--variant", action="append", default=None, help="refiner overrides, e.g. 'pyramid_levels=3,patience=20'")
     parser.add_argument("--limit", type=int, default=0, help="at most this many queries (0: all)")
+    parser.add_argument("--renderer", default=None, help="render with this registered renderer (its defaults) instead of the run's")
+    parser.add_argument("--refiner-defaults", action="store_true",
+                        help="start each variant from today's refiner defaults, not the run's refiner config (older runs)")
+    parser.add_argument("--map", type=Path, default=None,
+                        help="refine against this map (a PLY, e.g. the dataset's gt_map.ply) instead of the dataset's map")
+    parser.add_argument("--start", choices=("phase2", "truth"), default="phase2",
+                        help="refine from the recorded Phase-2 poses, or from the true poses (where the objective's minimum lies)")
     args = parser.parse_args(argv)
     variants = args.variant if args.variant is not None else [""]
     cfg = OmegaConf.load(args.run_dir / "run_config.yaml")
@@ -55,18 +63,21 @@ def main(argv: list[str]) -> int:
     print("command: python benchmarks/bench_phase3_from_run.py " + " ".join(f"'{a}'" if (" " in a or not a) else a for a in argv))
 
     dataset = load_dataset(cfg.dataset)
-    scene = dataset.load_scene()
+    scene = dataset.load_scene() if args.map is None else read_ply(args.map)
     registry = get_plugin_system().registry
-    renderer = registry.create("renderer", cfg.renderer)
+    renderer = registry.create("renderer", cfg.renderer if args.renderer is None else OmegaConf.create({"name": args.renderer}))
     views = {view.name: view for view in dataset.queries}
     starts = {name: pose for name, pose in phase2_poses(args.run_dir).items() if name in views}
     if args.limit:
         starts = dict(list(starts.items())[: args.limit])
+    if args.start == "truth":  # a refiner that leaves the true pose shows a biased objective, not a search problem
+        starts = {name: views[name].cam_from_world.clone() for name in starts}
     thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
-    print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}")
+    print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}; refined from the {'true' if args.start == 'truth' else 'Phase-2'} poses")
 
     for variant in variants:
-        refiner_cfg = OmegaConf.merge(cfg.refiner, OmegaConf.create(parse_variant(variant)))
+        base = OmegaConf.create({"name": cfg.refiner.name}) if args.refiner_defaults else cfg.refiner
+        refiner_cfg = OmegaConf.merge(base, OmegaConf.create(parse_variant(variant)))
         refiner = registry.create("refiner", refiner_cfg)
         rows = []
         for name, start in starts.items():

@@ -47,6 +47,10 @@ class LaplacianRefinerConfig:
     # the pixels of the loss and how they are compared: a name (refiner.mask=none) or the node of the
     # config group refiner/mask (laplacian | none | alpha_valid | authors_variance, see masks/)
     mask: Any = "laplacian"
+    # how a pixel's residual enters the loss: l1 (the paper) or log_l1 (L1 for small residuals, a falling
+    # pull beyond residual_scale x the median residual of the level's first render; residual_loss.py)
+    residual_loss: str = "l1"
+    residual_scale: float = 3.0
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; the mask is chosen anew per level
     # relative share of the iterations per level, coarse to fine (one weight per level; the finest
     # level takes the rounding remainder); empty: the even split

@@ -32,6 +32,7 @@ from lsgsfw.types import Camera, GaussianScene, RefineResult
 from .config import LaplacianRefinerConfig
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
+from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
 
 
 def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -58,6 +59,7 @@ class LevelStart:
     weights: PixelWeights
     query: torch.Tensor  # [h, w, 3], standardised when the mask says so
     info: dict[str, Any]
+    residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
 
 
 @dataclass
@@ -102,6 +104,10 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.translation_scale must be 'median_depth' or 'none', got {self.cfg.translation_scale!r}")
         if self.cfg.rotation_pivot not in ("camera", "scene"):
             raise ValueError(f"refiner.rotation_pivot must be 'camera' or 'scene', got {self.cfg.rotation_pivot!r}")
+        if self.cfg.residual_loss not in RESIDUAL_LOSSES:
+            raise ValueError(f"refiner.residual_loss must be one of {', '.join(RESIDUAL_LOSSES)}, got {self.cfg.residual_loss!r}")
+        if not self.cfg.residual_scale > 0:
+            raise ValueError(f"refiner.residual_scale must be > 0, got {self.cfg.residual_scale}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
             raise ValueError(f"refiner.early_stopping_levels must be 'last' or 'all', got {self.cfg.early_stopping_levels!r}")
         if self.cfg.iterations < 1 or self.cfg.pyramid_levels < 1 or self.cfg.scheduler_t_max < 0:
@@ -182,14 +188,25 @@ class LaplacianRefiner(Refiner):
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
-        return LevelStart(weights, standardize(query, weights.weights) if self.mask.standardize else query, info)
+        start = LevelStart(weights, standardize(query, weights.weights) if self.mask.standardize else query, info)
+        if self.cfg.residual_loss != "l1":
+            first_weights = start.weights.weights
+            start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
+            info["residual_scale"] = start.residual_scale
+        return start
 
-    def _loss(self, rendered: torch.Tensor, start: LevelStart) -> torch.Tensor:
-        """Eq. photo_loss: the weighted mean over pixels of the channel-mean |query - render|."""
-        weights = start.weights.at(rendered)
+    def _residual(self, rendered: torch.Tensor, start: LevelStart, weights: torch.Tensor) -> torch.Tensor:
+        """Channel-mean |query - render| ``[h, w]`` (both standardised over ``weights`` ``[h, w]`` when the mask says so)."""
         if self.mask.standardize:
             rendered = standardize(rendered, weights)
-        return ((rendered - start.query).abs().mean(-1) * weights).sum()
+        return (rendered - start.query).abs().mean(-1)
+
+    def _loss(self, rendered: torch.Tensor, start: LevelStart) -> torch.Tensor:
+        """Eq. photo_loss: the weighted mean over pixels of the channel-mean |query - render| (each
+        pixel's residual through ``refiner.residual_loss``)."""
+        weights = start.weights.at(rendered)
+        residual = self._residual(rendered, start, weights)
+        return (residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * weights).sum()
 
     def _optimize_level(self, level: Level, start: LevelStart, finest: bool, pose: PoseParameters, optimizer, scheduler,
                         scene, renderer, render_dtype, progress: Progress) -> None:
