@@ -121,9 +121,9 @@ def project(m, q, s, o, c, poses: np.ndarray, view: View) -> Projection:
         view.fx, view.fy, view.cx, view.cy, *view.limits, view.width, view.height, view.near, view.far,
         view.eps2d, view.antialiased, chunks, means2d, conics, opac2d, depths, colors, extents, visible,
     )
-    kept = np.flatnonzero(visible)
-    return Projection(means2d[kept], conics[kept], opac2d[kept], colors[kept], depths[kept], extents[kept],
-                      pair_pose[kept], pair_gauss[kept], (m, q, s, o, c), degree, centres)
+    kept = pk.compact_visible(visible, pair_pose, pair_gauss, means2d, conics, opac2d, depths, colors, extents)
+    return Projection(means2d[:kept], conics[:kept], opac2d[:kept], colors[:kept], depths[:kept], extents[:kept],
+                      pair_pose[:kept], pair_gauss[:kept], (m, q, s, o, c), degree, centres)
 
 
 def project_backward(proj: Projection, g_pairs: np.ndarray, poses: np.ndarray, view: View, gaussian_grads: bool):
@@ -239,11 +239,8 @@ def bin_pairs(means2d, conics, opac2d, depths, extents, pose_index, num_poses: i
     num_tiles = num_poses * tiles_x * tiles_y
     slots = np.empty(depths.shape[0], np.int64)
     rk.tile_slots(means2d, extents, view.tile_size, view.width, view.height, slots)
-    order = np.argsort(depths, kind="stable")
     slot_start = np.empty_like(slots)
-    in_order = slots[order]
-    slot_start[order] = np.cumsum(in_order) - in_order
-    total = int(in_order.sum())
+    total = rk.slot_offsets(rk.depth_order(depths), slots, slot_start)
     tile_of, pair_of = np.empty(total, np.int64), np.empty(total, np.int64)
     rk.list_tiles(pose_index, means2d, conics, opac2d, extents, view.tile_size, tiles_x, tiles_y, view.width,
                   view.height, slot_start, tile_of, pair_of)

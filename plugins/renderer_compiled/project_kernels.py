@@ -332,6 +332,23 @@ def project_pairs_backward(
 
 
 @njit(cache=True)
+def compact_visible(visible, pair_pose, pair_gauss, means2d, conics, opac2d, depths, colors, extents):
+    """Move the rows of the pairs with ``visible`` set to the front of every array, in order (in place:
+    a row only moves forward); returns their number."""
+    kept = 0
+    for i in range(visible.shape[0]):
+        if not visible[i]:
+            continue
+        pair_pose[kept], pair_gauss[kept], opac2d[kept], depths[kept] = pair_pose[i], pair_gauss[i], opac2d[i], depths[i]
+        means2d[kept, 0], means2d[kept, 1] = means2d[i, 0], means2d[i, 1]
+        conics[kept, 0], conics[kept, 1], conics[kept, 2] = conics[i, 0], conics[i, 1], conics[i, 2]
+        colors[kept, 0], colors[kept, 1], colors[kept, 2] = colors[i, 0], colors[i, 1], colors[i, 2]
+        extents[kept, 0], extents[kept, 1] = extents[i, 0], extents[i, 1]
+        kept += 1
+    return kept
+
+
+@njit(cache=True)
 def scatter_rows(rows, index, out):
     """``out[index[i]] += rows[i]`` for ``rows [M, k]`` into ``out [N, k]`` (in order, no races)."""
     for i in range(rows.shape[0]):

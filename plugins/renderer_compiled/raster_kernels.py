@@ -70,6 +70,52 @@ def _touches(mx, my, a, b, c, limit, x0, y0, tile_size):
     return best <= limit * (1.0 + 1e-5) + 1e-5
 
 
+@njit(cache=True)
+def depth_order(depths):
+    """``[M]`` int64: the stable ascending order of ``depths [M]`` (float64), the order of
+    ``np.argsort(depths, kind="stable")``: a least-significant-byte-first radix sort of the float
+    bits made order-preserving as unsigned integers (sign bit flipped; all bits of negatives), eight
+    passes of one byte, a pass skipped where every key has the same byte there (NaN: not ordered
+    as numpy does; depths have none)."""
+    num = depths.shape[0]
+    bits = depths.view(np.uint64)
+    keys, index = np.empty(num, np.uint64), np.arange(num)
+    sign = np.uint64(1) << np.uint64(63)
+    for i in range(num):
+        b = np.uint64(0) if bits[i] == sign else bits[i]  # -0.0 sorts as 0.0, as in numpy
+        keys[i] = ~b if b & sign else b | sign
+    keys_out, index_out = np.empty(num, np.uint64), np.empty(num, np.int64)
+    counts = np.empty(257, np.int64)
+    for shift in range(0, 64, 8):
+        counts[:] = 0
+        byte_shift, mask = np.uint64(shift), np.uint64(255)
+        for i in range(num):
+            counts[((keys[i] >> byte_shift) & mask) + 1] += 1
+        if counts.max() == num:
+            continue
+        for b in range(256):
+            counts[b + 1] += counts[b]
+        for i in range(num):
+            b = (keys[i] >> byte_shift) & mask
+            at = counts[b]
+            keys_out[at], index_out[at] = keys[i], index[i]
+            counts[b] = at + 1
+        keys, keys_out = keys_out, keys
+        index, index_out = index_out, index
+    return index
+
+
+@njit(cache=True)
+def slot_offsets(order, slots, slot_start):
+    """``slot_start[order[j]]`` = the slots of the pairs before ``order[j]`` in that order; returns the total."""
+    total = 0
+    for j in range(order.shape[0]):
+        i = order[j]
+        slot_start[i] = total
+        total += slots[i]
+    return total
+
+
 @njit(cache=True, parallel=True)
 def tile_slots(means2d, extents, tile_size, width, height, slots):
     """``slots [M]``: the number of tiles in each pair's box ``mean +- extent`` (at least the tiles it reaches)."""

@@ -56,3 +56,14 @@ def test_binning_lists_every_touching_pair_front_to_back(tile_size):
     d = depths.numpy()
     for tile in range(len(tile_start) - 1):
         assert np.all(np.diff(d[listed[tile_start[tile] : tile_start[tile + 1]]]) >= 0)
+
+
+@pytest.mark.parametrize("num", [0, 1, 7, 5000])
+def test_depth_order_is_numpys_stable_argsort(num):
+    """The radix sort of the binning orders as ``np.argsort(kind="stable")``: ties by position, signed
+    zeros equal, negatives and infinities in place."""
+    depths = np.random.default_rng(num).uniform(0.5, 40.0, num)
+    depths[::5] = depths[:1]  # ties
+    if num > 6:
+        depths[1:7] = [-3.0, 0.0, -0.0, np.inf, -np.inf, 2.0**-1074]
+    assert np.array_equal(rk.depth_order(depths), np.argsort(depths, kind="stable"))
