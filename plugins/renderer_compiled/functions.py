@@ -137,9 +137,9 @@ def project_backward(proj: Projection, g_pairs: np.ndarray, poses: np.ndarray, v
     d_opac, d_sh = np.empty(num), np.empty((num, num_coef, 3))
     d_pose_chunks = np.zeros((chunks, poses.shape[0], 15))
     pk.project_pairs_backward(
-        proj.pose_index, proj.gaussian_index, *proj.gaussians, proj.degree, poses, proj.centres, view.fx, view.fy, *view.limits,
-        view.eps2d, view.antialiased, g_pairs, gaussian_grads, chunks, d_means, d_quats, d_scales, d_opac, d_sh,
-        d_pose_chunks,
+        proj.pose_index, proj.gaussian_index, *proj.gaussians, proj.degree, poses, proj.centres, view.fx, view.fy,
+        *view.limits, view.eps2d, view.antialiased, proj.colors, g_pairs, gaussian_grads, chunks, d_means, d_quats,
+        d_scales, d_opac, d_sh, d_pose_chunks,
     )
     return (d_means, d_quats, d_scales, d_opac, d_sh), d_pose_chunks.sum(0)
 

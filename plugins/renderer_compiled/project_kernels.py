@@ -177,12 +177,13 @@ def _quat_backward(qw, qx, qy, qz, norm, g00, g01, g02, g10, g11, g12, g20, g21,
 def project_pairs_backward(
     pair_pose, pair_gauss, means, quats, scales, opacities, sh, degree, poses, centres,
     fx, fy, lx_max, lx_min, ly_max, ly_min, eps2d, antialiased,
-    g_pairs, gaussian_grads, num_chunks, d_means, d_quats, d_scales, d_opacities, d_sh, d_pose_chunks,
+    colors, g_pairs, gaussian_grads, num_chunks, d_means, d_quats, d_scales, d_opacities, d_sh, d_pose_chunks,
 ):
     """Chain rule of :func:`project_pairs` for visible pairs ``[M]`` (those it marked visible).
 
     Gradients in: ``g_pairs [M, 10]`` (float64) per pair, columns mean x, y, conic a, b, c,
-    opacity, colour r, g, b, depth (``raster_kernels.GRADIENT``). Out, per pair (summed per
+    opacity, colour r, g, b, depth (``raster_kernels.GRADIENT``); ``colors [M, 3]``: the forward's
+    colours (0 where the clamp at 0 held). Out, per pair (summed per
     Gaussian by the caller): ``d_means [M, 3]``, ``d_quats [M, 4]``, ``d_scales [M, 3]``,
     ``d_opacities [M]``, ``d_sh [M, (degree+1)^2, 3]`` (the last four only when ``gaussian_grads``);
     per chunk of pairs and pose ``d_pose_chunks [num_chunks, B, 15]``: d/dW (row-major), d/dt,
@@ -306,18 +307,16 @@ def project_pairs_backward(
             if degree > 0:
                 norm = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-12)
                 vx, vy, vz = vx / norm, vy / norm, vz / norm
-            fill_basis(vx, vy, vz, degree, basis)
-            for k in range(num_coef):
-                d_basis[k] = 0.0
-            for ch in range(3):
-                raw = 0.0
+            # the clamp at 0 passes no gradient: the forward's colour says where it clamped
+            g_r = g_pairs[i, 6] if colors[i, 0] > 0.0 else 0.0
+            g_g = g_pairs[i, 7] if colors[i, 1] > 0.0 else 0.0
+            g_b = g_pairs[i, 8] if colors[i, 2] > 0.0 else 0.0
+            if degree > 0 or gaussian_grads:  # degree 0 without SH gradients: the colour has no pose dependence
+                fill_basis(vx, vy, vz, degree, basis)
                 for k in range(num_coef):
-                    raw += basis[k] * float(sh[n, k, ch])
-                g_raw = g_pairs[i, 6 + ch] if raw > -0.5 else 0.0  # the clamp at 0 passes no gradient
-                for k in range(num_coef):
+                    d_basis[k] = float(sh[n, k, 0]) * g_r + float(sh[n, k, 1]) * g_g + float(sh[n, k, 2]) * g_b
                     if gaussian_grads:
-                        d_sh[i, k, ch] = basis[k] * g_raw
-                    d_basis[k] += float(sh[n, k, ch]) * g_raw
+                        d_sh[i, k, 0], d_sh[i, k, 1], d_sh[i, k, 2] = basis[k] * g_r, basis[k] * g_g, basis[k] * g_b
             if degree > 0:
                 du0, du1, du2 = basis_gradient(vx, vy, vz, degree, d_basis)
                 radial = vx * du0 + vy * du1 + vz * du2
