@@ -55,7 +55,8 @@ def main() -> int:
                 reference = database[name].cam_from_world.double()
                 with torch.no_grad():
                     render = renderer.render(scene, query.camera, reference.to(scene.dtype))
-                problem = SearchProblem(image, query.camera, reference[:3, :3], torch.zeros(2), torch.zeros(3), 1.0, reference, render, query.camera)
+                photo = database[name].load_image() if getattr(searcher, "uses_reference_photo", False) else None
+                problem = SearchProblem(image, query.camera, reference[:3, :3], torch.zeros(2), torch.zeros(3), 1.0, reference, render, query.camera, photo)
                 try:
                     result = searcher.search(problem, scene, renderer)
                 except ValueError:

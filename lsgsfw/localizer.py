@@ -193,8 +193,23 @@ class Localizer:
         return SearchProblem(
             query=query, camera=camera, query_rotation=query_rotation, query_pixel=query_pixel,
             anchor_world=anchor_world, anchor_depth=anchor_depth, ref_cam_from_world=ref_cam_from_world,
-            ref_render=ref_render, ref_camera=camera,
+            ref_render=ref_render, ref_camera=camera, ref_image=self._reference_photo(hit, camera, info),
         )
+
+    def _reference_photo(self, hit: RetrievalHit, camera: Camera, info: dict) -> torch.Tensor | None:
+        """The candidate's database photo ``[H, W, 3]`` for a searcher that asks for it, when it was
+        taken with the query's intrinsics (the render it pairs with uses those); None otherwise."""
+        if not getattr(self.stages.searcher, "uses_reference_photo", False) or hit.source != "real":
+            return None
+        if (hit.view.camera.width, hit.view.camera.height) != (camera.width, camera.height) or not torch.allclose(
+                hit.view.camera.K.double(), camera.K.double()):
+            info["reference_photo"] = "other intrinsics than the query: the render is used"
+            return None
+        try:
+            return hit.view.load_image()
+        except (OSError, ValueError) as error:  # a missing database photo falls back to the render
+            info["reference_photo"] = f"{type(error).__name__}: {error}"
+            return None
 
     # Phase 3 -------------------------------------------------------------------------------
     def _refine(self, query, camera, init_cam_from_world, outcome) -> RefineResult:

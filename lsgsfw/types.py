@@ -216,6 +216,9 @@ class SearchProblem:
         ref_cam_from_world: ``[4, 4]`` the candidate (reference) pose.
         ref_render: the render at the reference pose (RGB + expected depth + alpha).
         ref_camera: intrinsics of ``ref_render``.
+        ref_image: ``[H, W, 3]`` the database photo taken at the reference pose, with ``ref_camera``;
+            given only to a searcher that asks for it (``uses_reference_photo``) and only for a real
+            database view with the query's intrinsics (None otherwise, e.g. a DB-augmentation view).
     """
 
     query: torch.Tensor
@@ -227,6 +230,7 @@ class SearchProblem:
     ref_cam_from_world: torch.Tensor
     ref_render: RenderOutput
     ref_camera: Camera
+    ref_image: torch.Tensor | None = None
 
 
 @dataclass

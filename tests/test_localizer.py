@@ -112,3 +112,28 @@ def test_a_confident_search_result_ends_the_candidate_loop(setting):
     assert all(c.get("skipped") for c in candidates if c is not searched[0] and "error" not in c)
     thorough = Localizer(stages, ground_grid_scene(), phases=2).localize(query, camera, QueryOutcome())
     assert sum("loss" in c for c in thorough.diagnostics["candidates"]) > 1
+
+
+def test_a_searcher_that_asks_for_the_database_photo_gets_it_and_no_other_does(setting):
+    renderer, camera, database, retriever = setting
+    seen = []
+
+    class RecordingSearcher(type(_component("searcher", "pnp"))):
+        def search(self, problem, scene, renderer):
+            seen.append(problem.ref_image)
+            return super().search(problem, scene, renderer)
+
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    query = renderer.render(None, camera, gt).rgb.float()
+    photos = {view.name: view.image for view in database}
+    for reference, expect_photo in (("photo", True), ("render", False)):
+        seen.clear()
+        searcher = RecordingSearcher(OmegaConf.merge(OmegaConf.structured(get_registry().get("searcher", "pnp").schema), {"reference": reference}))
+        stages = Stages(renderer, retriever, _component("relpose", "opencv"), searcher, None)
+        outcome = Localizer(stages, ground_grid_scene(), phases=2).localize(query, camera, QueryOutcome())
+        searched = [c["name"] for c in outcome.diagnostics["candidates"] if "loss" in c or "error" in c]
+        assert len(seen) == len(searched) > 0
+        if expect_photo:
+            assert all(torch.equal(image, photos[name]) for image, name in zip(seen, searched))
+        else:
+            assert all(image is None for image in seen)

@@ -32,5 +32,12 @@ class PnPSearchConfig:
     ransac_confidence: float = 0.9999
     min_inliers: int = 12  # fewer: the candidate gives no pose
     rounds: int = 2
+    # the image the query is matched with in the first round: render (the candidate's render of the map)
+    # or photo (the database photo at the candidate's pose, lifted with the render's depth: no map
+    # artefacts in the matching; a DB-augmentation view, which has no photo, uses its render).
+    # Dev set (benchmarks/pnp_variants.py, top-3 recorded candidates): photo has 3-8x the inliers on
+    # low-altitude city_low s3 (median 0.268 deg vs 0.484) and hills s0 (6/6 vs 4/6 at 1 deg / 10 m), but
+    # is worse on fields_high s0, highrise s0/s3 and second_flight s0 (e.g. 0.439 vs 0.215 deg): not the default
+    reference: str = "render"
     loss_scale: float = 0.25  # the photometric check renders at this scale
     seed: int = 0

@@ -43,7 +43,14 @@ class PnPSearcher(Searcher):
 
     def __init__(self, cfg: PnPSearchConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else PnPSearchConfig()
+        if self.cfg.reference not in ("render", "photo"):
+            raise ValueError(f"searcher.reference must be 'render' or 'photo', got {self.cfg.reference!r}")
         self._query_features: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
+
+    @property
+    def uses_reference_photo(self) -> bool:
+        """Ask the pipeline for the candidate's database photo (``SearchProblem.ref_image``)."""
+        return self.cfg.reference == "photo"
 
     def _features_of_query(self, query: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         """RootSIFT of the query, computed once for all its candidates."""
@@ -54,12 +61,15 @@ class PnPSearcher(Searcher):
         return self._query_features[1]
 
     def _solve(self, query: torch.Tensor, camera: Camera, render: RenderOutput, render_camera: Camera,
-               render_cam_from_world: torch.Tensor) -> tuple[PnPSolution | None, dict[str, Any]]:
+               render_cam_from_world: torch.Tensor, photo: torch.Tensor | None = None) -> tuple[PnPSolution | None, dict[str, Any]]:
+        """PnP from matches of the query with ``photo`` ``[H, W, 3]`` (when given) or the render, both
+        at ``render_cam_from_world``, lifted with the render's depth."""
         cfg = self.cfg
         query_xy, query_desc = self._features_of_query(query)
-        ref_xy, ref_desc = rootsift(gray_uint8(render.rgb.clamp(0, 1)), cfg.max_keypoints, cfg.contrast_threshold)
+        reference = photo if photo is not None else render.rgb
+        ref_xy, ref_desc = rootsift(gray_uint8(reference.clamp(0, 1)), cfg.max_keypoints, cfg.contrast_threshold)
         pairs = match(query_desc, ref_desc, cfg.ratio, cfg.mutual)  # [M, 2] (query, ref)
-        info: dict[str, Any] = {"num_matches": int(len(pairs))}
+        info: dict[str, Any] = {"num_matches": int(len(pairs)), "reference": "photo" if photo is not None else "render"}
         if len(pairs) < cfg.min_inliers:
             return None, info
         points_world, valid = lift_to_world(ref_xy[pairs[:, 1]], render.depth, render.alpha, render_camera, render_cam_from_world, cfg.min_alpha,
@@ -82,7 +92,8 @@ class PnPSearcher(Searcher):
     def search(self, problem: SearchProblem, scene: GaussianScene, renderer: Renderer) -> SearchResult:
         """Raises ValueError when too few correspondences support a pose (the candidate gives none)."""
         cfg = self.cfg
-        solution, info = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera, problem.ref_cam_from_world.double())
+        photo = problem.ref_image if self.uses_reference_photo else None
+        solution, info = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera, problem.ref_cam_from_world.double(), photo)
         if solution is None:
             raise ValueError(f"PnP: too few correspondences ({info}) for at least {cfg.min_inliers} inliers")
         rounds = [info]

@@ -96,6 +96,27 @@ def test_search_refuses_a_featureless_candidate(camera, scene):
         PnPSearcher(PnPSearchConfig()).search(case.problem, scene, flat)
 
 
+def test_reference_photo_is_matched_instead_of_the_render(renderer, camera, scene):
+    """reference=photo matches the query with the database photo and lifts with the render's depth: a
+    candidate whose render lost its texture (a poorly reconstructed map) still gives the pose from its
+    photo, and the render-matching default refuses it."""
+    case = plane_search_problem(renderer, camera, rotation_error_deg=5.0)
+    case.problem.ref_image = case.problem.ref_render.rgb.clone()  # the photo: what the map should have shown
+    case.problem.ref_render.rgb[:] = 0.5
+    searcher = PnPSearcher(PnPSearchConfig(reference="photo", rounds=1))
+    assert searcher.uses_reference_photo and not PnPSearcher(PnPSearchConfig()).uses_reference_photo
+    result = searcher.search(case.problem, scene, renderer)
+    assert float(rotation_error_deg(result.cam_from_world, case.gt_cam_from_world)) < 0.2
+    assert result.diagnostics["rounds"][0]["reference"] == "photo"
+    with pytest.raises(ValueError, match="PnP"):
+        PnPSearcher(PnPSearchConfig(rounds=1)).search(case.problem, scene, renderer)
+
+
+def test_an_unknown_reference_is_a_clear_error():
+    with pytest.raises(ValueError, match="searcher.reference"):
+        PnPSearcher(PnPSearchConfig(reference="database"))
+
+
 def test_standardized_l1_ignores_exposure_and_ranks_alignment(renderer, camera):
     pose = look_at(torch.tensor([0.5, -2.0, 3.0]), torch.tensor([0.0, 0.5, 0.0]))
     moved = look_at(torch.tensor([0.9, -2.0, 3.0]), torch.tensor([0.4, 0.5, 0.0]))
