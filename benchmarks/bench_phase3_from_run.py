@@ -47,7 +47,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--variant", action="append", default=None, help="refiner overrides, e.g. 'pyramid_levels=3,patience=20'")
     parser.add_argument("--limit", type=int, default=0, help="at most this many queries (0: all)")
-    parser.add_argument("--renderer", default=None, help="render with this registered renderer (its defaults) instead of the run's")
+    parser.add_argument("--renderer", action="append", default=None,
+                        help="render with this registered renderer (its defaults) instead of the run's; repeat it to compare "
+                             "renderers query by query in one run (interleaved, so their times share the machine's load)")
     parser.add_argument("--refiner-defaults", action="store_true",
                         help="start each variant from today's refiner defaults, not the run's refiner config (older runs)")
     parser.add_argument("--map", type=Path, default=None,
@@ -65,7 +67,8 @@ def main(argv: list[str]) -> int:
     dataset = load_dataset(cfg.dataset)
     scene = dataset.load_scene() if args.map is None else read_ply(args.map)
     registry = get_plugin_system().registry
-    renderer = registry.create("renderer", cfg.renderer if args.renderer is None else OmegaConf.create({"name": args.renderer}))
+    renderers = ({"run config": registry.create("renderer", cfg.renderer)} if args.renderer is None
+                 else {name: registry.create("renderer", OmegaConf.create({"name": name})) for name in args.renderer})
     views = {view.name: view for view in dataset.queries}
     starts = {name: pose for name, pose in phase2_poses(args.run_dir).items() if name in views}
     if args.limit:
@@ -75,29 +78,43 @@ def main(argv: list[str]) -> int:
     thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
     print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}; refined from the {'true' if args.start == 'truth' else 'Phase-2'} poses")
 
+    arms = []  # (label, refiner, renderer): every variant with every renderer
     for variant in variants:
         base = OmegaConf.create({"name": cfg.refiner.name}) if args.refiner_defaults else cfg.refiner
-        refiner_cfg = OmegaConf.merge(base, OmegaConf.create(parse_variant(variant)))
-        refiner = registry.create("refiner", refiner_cfg)
-        rows = []
-        for name, start in starts.items():
-            view = views[name]
+        refiner = registry.create("refiner", OmegaConf.merge(base, OmegaConf.create(parse_variant(variant))))
+        for renderer_name, renderer in renderers.items():
+            label = variant or "run config"
+            arms.append((label if len(renderers) == 1 else f"{label}, renderer {renderer_name}", refiner, renderer))
+    rows: dict[str, list[dict]] = {label: [] for label, _, _ in arms}
+    for name, start in starts.items():  # queries outermost: the arms of one query run back to back
+        view = views[name]
+        image = view.load_image()
+        for label, refiner, renderer in arms:
             t0 = time.perf_counter()
-            result = refiner.refine(view.load_image(), view.camera, start, scene, renderer)
+            result = refiner.refine(image, view.camera, start, scene, renderer)
             seconds = time.perf_counter() - t0
             pose = result.cam_from_world.double()
-            rows.append({
+            rows[label].append({
                 "rot": float(rotation_error_deg(pose, view.cam_from_world)), "ctr": float(center_error(pose, view.cam_from_world)),
                 "its": int(result.pose_history.shape[0]), "s": seconds, "challenging": bool(view.metadata.get("challenging", False)),
             })
-        print(f"\nvariant [{variant or 'run config'}]")
-        for subset, chosen in (("all", rows), ("challenging", [r for r in rows if r["challenging"]])):
+    for label, arm_rows in rows.items():
+        print(f"\nvariant [{label}]")
+        for subset, chosen in (("all", arm_rows), ("challenging", [r for r in arm_rows if r["challenging"]])):
             if not chosen:
                 continue
             recall = " ".join(f"{sum(r['rot'] <= a and r['ctr'] <= b for r in chosen) / len(chosen) * 100:.1f}%@({a:g},{b:g})" for a, b in thresholds)
             med = lambda key: statistics.median(r[key] for r in chosen)  # noqa: E731
             print(f"  {subset:11s} n={len(chosen):2d} {recall} | median rot {med('rot'):.4f} deg, centre {med('ctr'):.4f} | "
                   f"{med('its'):.0f} it | {med('s'):.2f} s/query")
+    if len(renderers) > 1:  # per-query time ratios of each renderer against the first, same variant
+        first = next(iter(renderers))
+        for label, refiner, renderer in arms:
+            if label.endswith(f"renderer {first}"):
+                continue
+            reference = label.rsplit(", renderer ", 1)[0] + f", renderer {first}"
+            ratios = [a["s"] / b["s"] for a, b in zip(rows[reference], rows[label])]
+            print(f"median per-query time ratio [{reference}] / [{label}]: {statistics.median(ratios):.2f}x")
     return 0
 
 

@@ -49,6 +49,9 @@ class LaplacianRefinerConfig:
     mask: Any = "laplacian"
     # how a pixel's residual enters the loss: l1 (the paper) or log_l1 (L1 for small residuals, a falling
     # pull beyond residual_scale x the median residual of the level's first render; residual_loss.py)
+    # with a standardising mask: 0 standardises over the whole mask; k > 0 over each k x k neighbourhood
+    # (odd), which also absorbs a map's local colour and contrast errors
+    standardize_window: int = 0
     residual_loss: str = "l1"
     residual_scale: float = 3.0
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; the mask is chosen anew per level

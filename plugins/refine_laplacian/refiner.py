@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 
 from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.interfaces import Refiner, Renderer
@@ -41,6 +42,18 @@ def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     mean = (image * w).sum((0, 1))
     std = (((image - mean) ** 2) * w).sum((0, 1)).add(1e-6).sqrt()
     return (image - mean) / std
+
+
+def standardize_locally(image: torch.Tensor, weights: torch.Tensor, window: int, floor: float = 0.02) -> torch.Tensor:
+    """``image`` ``[h, w, 3]`` minus its weighted mean over each ``window`` x ``window`` neighbourhood,
+    over the weighted std there (at least ``floor``, so flat neighbourhoods are not amplified noise)."""
+    w = (weights > 0).to(image.dtype)[None, None]  # [1, 1, h, w]
+    x = image.permute(2, 0, 1)[None]  # [1, 3, h, w]
+    box = lambda t: F.avg_pool2d(t, window, stride=1, padding=window // 2, count_include_pad=False)  # noqa: E731
+    count = box(w).clamp_min(1e-6)
+    mean = box(w * x) / count
+    var = (box(w * x * x) / count - mean * mean).clamp_min(0.0)
+    return ((x - mean) / (var + floor * floor).sqrt())[0].permute(1, 2, 0)
 
 
 @dataclass
@@ -106,6 +119,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.rotation_pivot must be 'camera' or 'scene', got {self.cfg.rotation_pivot!r}")
         if self.cfg.residual_loss not in RESIDUAL_LOSSES:
             raise ValueError(f"refiner.residual_loss must be one of {', '.join(RESIDUAL_LOSSES)}, got {self.cfg.residual_loss!r}")
+        if self.cfg.standardize_window < 0 or (self.cfg.standardize_window > 0 and self.cfg.standardize_window % 2 == 0):
+            raise ValueError(f"refiner.standardize_window must be 0 (whole mask) or an odd size, got {self.cfg.standardize_window}")
         if not self.cfg.residual_scale > 0:
             raise ValueError(f"refiner.residual_scale must be > 0, got {self.cfg.residual_scale}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
@@ -188,7 +203,7 @@ class LaplacianRefiner(Refiner):
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
-        start = LevelStart(weights, standardize(query, weights.weights) if self.mask.standardize else query, info)
+        start = LevelStart(weights, self._standardize(query, weights.weights), info)
         if self.cfg.residual_loss != "l1":
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
@@ -197,9 +212,17 @@ class LaplacianRefiner(Refiner):
 
     def _residual(self, rendered: torch.Tensor, start: LevelStart, weights: torch.Tensor) -> torch.Tensor:
         """Channel-mean |query - render| ``[h, w]`` (both standardised over ``weights`` ``[h, w]`` when the mask says so)."""
-        if self.mask.standardize:
-            rendered = standardize(rendered, weights)
+        rendered = self._standardize(rendered, weights)
         return (rendered - start.query).abs().mean(-1)
+
+    def _standardize(self, image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+        """The image as the loss compares it: as it is, standardised over the weights (the mask's
+        ``standardize``), or per neighbourhood (``refiner.standardize_window`` > 0)."""
+        if not self.mask.standardize:
+            return image
+        if self.cfg.standardize_window > 0:
+            return standardize_locally(image, weights, self.cfg.standardize_window)
+        return standardize(image, weights)
 
     def _loss(self, rendered: torch.Tensor, start: LevelStart) -> torch.Tensor:
         """Eq. photo_loss: the weighted mean over pixels of the channel-mean |query - render| (each

@@ -1,0 +1,52 @@
+"""refiner.standardize_window: query and render standardised per neighbourhood (standardize_locally)."""
+
+import pytest
+import torch
+
+from lsgsfw.geometry import center_error, rotation_error_deg
+from lsgsfw.testing import MockRenderer
+from lsgsfw.testing.contracts.refiner import plane_refine_case
+from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
+from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner, standardize_locally
+
+
+def test_an_affine_colour_change_does_not_change_the_result():
+    image = torch.rand(20, 24, 3, dtype=torch.float64)
+    weights = torch.ones(20, 24, dtype=torch.float64)
+    changed = 0.6 * image + torch.tensor([0.1, 0.2, -0.05], dtype=torch.float64)
+    assert torch.allclose(standardize_locally(changed, weights, 7, floor=0.0), standardize_locally(image, weights, 7, floor=0.0), atol=1e-9)
+
+
+def test_a_flat_image_gives_zeros_not_noise():
+    out = standardize_locally(torch.full((10, 12, 3), 0.4), torch.ones(10, 12), 5)
+    assert torch.isfinite(out).all() and out.abs().max() < 1e-5
+
+
+def test_pixels_without_weight_do_not_enter_the_neighbourhood_statistics():
+    image = torch.rand(16, 16, 3, dtype=torch.float64)
+    weights = torch.ones(16, 16, dtype=torch.float64)
+    weights[:, :4] = 0.0
+    garbage = image.clone()
+    garbage[:, :4] = 5.0
+    a, b = standardize_locally(image, weights, 5), standardize_locally(garbage, weights, 5)
+    assert torch.allclose(a[:, 4:], b[:, 4:]) and not torch.allclose(a[:, :4], b[:, :4])
+
+
+def test_local_standardisation_copes_with_a_colour_ramp_that_global_does_not():
+    """A query whose brightness ramps across the image (vignetting, haze): from the ~1 deg start the
+    global standardisation walks away (measured 3.5 deg), the local one ends within 0.4 deg (measured)."""
+    case = plane_refine_case()
+    ramp = torch.linspace(0.7, 1.1, case.query.shape[1])[None, :, None]
+    query = (case.query * ramp).clamp(0, 1)
+    errors = {}
+    for window in (0, 9):
+        cfg = LaplacianRefinerConfig(iterations=100, standardize_window=window, early_stopping=False, mask="alpha_valid")
+        result = LaplacianRefiner(cfg).refine(query, case.camera, case.init_cam_from_world, None, MockRenderer())
+        errors[window] = float(rotation_error_deg(result.cam_from_world, case.gt_cam_from_world)), float(center_error(result.cam_from_world, case.gt_cam_from_world))
+    assert errors[9][0] < 0.5 and errors[9][0] < 0.25 * errors[0][0] and errors[9][1] < 0.25 * errors[0][1]
+
+
+@pytest.mark.parametrize("window", [-1, 8])
+def test_the_window_is_zero_or_odd(window):
+    with pytest.raises(ValueError, match="refiner.standardize_window"):
+        LaplacianRefiner(LaplacianRefinerConfig(standardize_window=window))
