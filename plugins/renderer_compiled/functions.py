@@ -190,8 +190,9 @@ class RenderGaussians(torch.autograd.Function):
     def _backward(ctx, g_rgb, g_depth, g_alpha):
         proj, tile_start, listed_pair, fragments, bg, out, walked, depth, pose_np, view = ctx.state
         real = out.dtype.type
+        image = out.shape[:3]
         grads_out = [np.zeros(shape, real) if g is None else _np(g.to(torch.from_numpy(out).dtype))
-                     for g, shape in ((g_rgb, out.shape[:3] + (3,)), (g_depth, out.shape[:3]), (g_alpha, out.shape[:3]))]
+                     for g, shape in ((g_rgb, image + (3,)), (g_depth, image), (g_alpha, image))]
         tiles_x, tiles_y = view.tiles
         grad_listed = np.empty((listed_pair.shape[0], rk.GRADIENT), real)
         grad_bg = np.empty((tile_start.shape[0] - 1, 3), real)

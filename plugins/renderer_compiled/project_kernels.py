@@ -338,7 +338,8 @@ def compact_visible(visible, pair_pose, pair_gauss, means2d, conics, opac2d, dep
     for i in range(visible.shape[0]):
         if not visible[i]:
             continue
-        pair_pose[kept], pair_gauss[kept], opac2d[kept], depths[kept] = pair_pose[i], pair_gauss[i], opac2d[i], depths[i]
+        pair_pose[kept], pair_gauss[kept] = pair_pose[i], pair_gauss[i]
+        opac2d[kept], depths[kept] = opac2d[i], depths[i]
         means2d[kept, 0], means2d[kept, 1] = means2d[i, 0], means2d[i, 1]
         conics[kept, 0], conics[kept, 1], conics[kept, 2] = conics[i, 0], conics[i, 1], conics[i, 2]
         colors[kept, 0], colors[kept, 1], colors[kept, 2] = colors[i, 0], colors[i, 1], colors[i, 2]

@@ -439,4 +439,5 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
             # d = pixel - mean: d sigma / d mean = -(conic d)
             grad_listed[e, 0], grad_listed[e, 1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
             grad_listed[e, 2], grad_listed[e, 3], grad_listed[e, 4] = half * s_xx, s_xy, half * s_yy
-            grad_listed[e, 5], grad_listed[e, 6], grad_listed[e, 7], grad_listed[e, 8], grad_listed[e, 9] = s_o, s_r, s_g, s_b, s_d
+            grad_listed[e, 5], grad_listed[e, 6], grad_listed[e, 7] = s_o, s_r, s_g
+            grad_listed[e, 8], grad_listed[e, 9] = s_b, s_d
