@@ -15,7 +15,7 @@ class CompiledRendererConfig:
         antialiased: multiply opacities by ``sqrt(det(S) / det(S + eps2d I))`` (gsplat/Mip-Splatting
             "antialiased" mode); off reproduces the original 3DGS rasterizer.
         sh_degree: SH bands used for colour; -1 = all bands the scene has.
-        tile_size: tile edge in pixels (the image does not depend on it, only the speed).
+        tile_size: tile edge in pixels, 1..32 (the image does not depend on it, only the speed).
         num_threads: kernel threads; 0 = ``torch.get_num_threads()`` (the pipeline's setting).
     """
 

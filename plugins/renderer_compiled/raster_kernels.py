@@ -250,23 +250,34 @@ def _tile_of(t, tiles_x, tiles_y, tile_size, width, height):
     return b, px0, py0, min(px0 + tile_size, width) - 1, min(py0 + tile_size, height) - 1
 
 
+TILE_MAX = 32  # the largest tile edge (the per-tile state below holds TILE_MAX^2 pixels per field)
+# The compositing loops keep each tile's per-pixel state (transmittance, sums, stop position, pixel
+# centres) as fields of ONE array a constant STATE_STRIDE apart: the compiler then proves the fields
+# disjoint, where separate arrays cost ~30 run-time overlap tests before each fragment's vector loop.
+# 16 more than TILE_MAX^2 so that the fields do not sit a multiple of 4 KiB apart (cache-set aliasing).
+STATE_STRIDE = TILE_MAX * TILE_MAX + 16
+
+
+def _field(index):
+    """Start of field ``index`` in the tile state (uint64: index arithmetic stays unsigned)."""
+    return np.uint64(index * STATE_STRIDE)
+
+
+# forward state fields
+F_TRANS, F_R, F_G, F_B, F_D, F_STOP, F_X, F_Y = (_field(i) for i in range(8))
+# backward state fields
+B_TRANS, B_BEHIND, B_GR, B_GG, B_GB, B_GD, B_GA, B_STOP, B_X, B_Y = (_field(i) for i in range(10))
+
+
 @njit(cache=True, inline="always")
-def _pixel_offsets(tile_size, real):
-    """Pixel centres of a tile relative to its corner, row-major: x ``[tile_size^2]``, y ``[tile_size^2]``."""
-    xs, ys = np.empty(tile_size * tile_size, real), np.empty(tile_size * tile_size, real)
+def _tile_state(fields, tile_size, x_at, y_at, real):
+    """``[fields * STATE_STRIDE]`` (``real``): a tile's state, pixels row-major in each field; the pixel
+    centres relative to the tile's corner written at fields ``x_at`` and ``y_at``, the rest uninitialised."""
+    state = np.empty(fields * STATE_STRIDE, real)
     for p in range(tile_size * tile_size):
-        xs[p] = real(p % tile_size) + real(0.5)
-        ys[p] = real(p // tile_size) + real(0.5)
-    return xs, ys
-
-
-@njit(cache=True, inline="always")
-def _all_stopped(stop, count):
-    """Has every pixel of the tile stopped (no ``stop`` entry equals ``count``)?"""
-    for p in range(stop.shape[0]):
-        if stop[p] == count:
-            return False
-    return True
+        state[x_at + np.uint64(p)] = real(p % tile_size) + real(0.5)
+        state[y_at + np.uint64(p)] = real(p // tile_size) + real(0.5)
+    return state
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"})
@@ -286,22 +297,25 @@ def composite_forward(tile_start, fragments, background, tile_size, tiles_x, til
     lanes; the per-pixel decisions are those of a per-pixel walk of the list.
     """
     pixels = tile_size * tile_size
-    xs, ys = _pixel_offsets(tile_size, real)
     zero, one, half = real(0.0), real(1.0), real(0.5)
     alpha_min, alpha_max, t_min, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(TRANSMITTANCE_MIN), real(SIGMA_CAP)
     bg_r, bg_g, bg_b, depth_min = background[0], background[1], background[2], real(ALPHA_DEPTH_MIN)
     for t in prange(tile_start.shape[0] - 1):
         start, end = tile_start[t], tile_start[t + 1]
         count = np.int32(end - start)
+        running = real(count)  # the stop field: the stopping position, count while running, -1 outside the image
         b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
-        trans = np.ones(pixels, real)
-        acc_r, acc_g, acc_b, acc_d = np.zeros(pixels, real), np.zeros(pixels, real), np.zeros(pixels, real), np.zeros(pixels, real)
-        stop = np.full(pixels, -1, np.int32)  # -1: outside the image, never composited
+        st = _tile_state(8, tile_size, F_X, F_Y, real)
+        for p in range(pixels):
+            q = np.uint64(p)
+            st[F_TRANS + q] = one
+            st[F_R + q] = st[F_G + q] = st[F_B + q] = st[F_D + q] = zero
+            st[F_STOP + q] = real(-1.0)
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
-                stop[(py - py0) * tile_size + (px - px0)] = count  # count: not stopped
+                st[F_STOP + np.uint64((py - py0) * tile_size + (px - px0))] = running
         for k in range(count):
-            k32 = np.int32(k)
+            k_real = real(k)  # exact: a tile lists far fewer than 2^24 entries
             e = start + k
             row0, row1 = _ellipse_rows(float(fragments[e, 1]), float(fragments[e, 10]), py0, py1)
             if row1 < row0:
@@ -314,35 +328,43 @@ def composite_forward(tile_start, fragments, background, tile_size, tiles_x, til
             ha, hc = half * a, half * c
             col_r, col_g, col_b, depth = fragments[e, 6], fragments[e, 7], fragments[e, 8], fragments[e, 9]
             for j in range(lo, hi):
-                dx, dy = xs[j] - mx, ys[j] - my
+                dx, dy = st[F_X + j] - mx, st[F_Y + j] - my
                 sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
                 alpha = min(alpha_max, o * _exp_neg(min(max(sigma, zero), cap), real))
-                live = (stop[j] == count) & (alpha >= alpha_min)
-                tr = trans[j]
+                stop = st[F_STOP + j]
+                live = (stop == running) & (alpha >= alpha_min)
+                tr = st[F_TRANS + j]
                 next_trans = tr * (one - alpha)
                 ends = live & (next_trans <= t_min)
                 use = live & (next_trans > t_min)
                 w = alpha * tr if use else zero
-                acc_r[j] += w * col_r
-                acc_g[j] += w * col_g
-                acc_b[j] += w * col_b
-                acc_d[j] += w * depth
-                trans[j] = next_trans if use else tr
-                stop[j] = k32 if ends else stop[j]
-            if k % 16 == 15 and _all_stopped(stop, count):  # checked now and then: a sum in the loop slows it
-                break
+                st[F_R + j] += w * col_r
+                st[F_G + j] += w * col_g
+                st[F_B + j] += w * col_b
+                st[F_D + j] += w * depth
+                st[F_TRANS + j] = next_trans if use else tr
+                st[F_STOP + j] = k_real if ends else stop
+            if k % 16 == 15:  # checked now and then: a sum in the loop slows it
+                done = True
+                for p in range(pixels):
+                    if st[F_STOP + np.uint64(p)] == running:
+                        done = False
+                        break
+                if done:
+                    break
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
-                p = (py - py0) * tile_size + (px - px0)
-                alpha = one - trans[p]
-                out[b, py, px, 0], out[b, py, px, 1], out[b, py, px, 2] = acc_r[p], acc_g[p], acc_b[p]
-                out[b, py, px, 3], out[b, py, px, 4] = acc_d[p], alpha
-                walked[b, py, px] = stop[p]
+                p = np.uint64((py - py0) * tile_size + (px - px0))
+                alpha = one - st[F_TRANS + p]
+                acc_r, acc_g, acc_b, acc_d = st[F_R + p], st[F_G + p], st[F_B + p], st[F_D + p]
+                out[b, py, px, 0], out[b, py, px, 1], out[b, py, px, 2] = acc_r, acc_g, acc_b
+                out[b, py, px, 3], out[b, py, px, 4] = acc_d, alpha
+                walked[b, py, px] = np.int32(st[F_STOP + p])
                 clear = one - alpha
-                rgb[b, py, px, 0] = acc_r[p] + clear * bg_r
-                rgb[b, py, px, 1] = acc_g[p] + clear * bg_g
-                rgb[b, py, px, 2] = acc_b[p] + clear * bg_b
-                depth_out[b, py, px] = acc_d[p] / alpha if alpha > depth_min else zero
+                rgb[b, py, px, 0] = acc_r + clear * bg_r
+                rgb[b, py, px, 1] = acc_g + clear * bg_g
+                rgb[b, py, px, 2] = acc_b + clear * bg_b
+                depth_out[b, py, px] = acc_d / alpha if alpha > depth_min else zero
                 alpha_out[b, py, px] = alpha
 
 
@@ -357,8 +379,6 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
     Then the same branch-free fragment-major walk, each pair's gradient summed over the tile's
     pixels in registers (``reassoc``: those sums may be vectorized). The part
     of ``out . g`` behind a fragment is ``out . g`` less the running sum of the fragments before it."""
-    pixels = tile_size * tile_size
-    xs, ys = _pixel_offsets(tile_size, real)
     zero, one, half = real(0.0), real(1.0), real(0.5)
     alpha_min, alpha_max, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(SIGMA_CAP)
     bg_r, bg_g, bg_b, depth_min = background[0], background[1], background[2], real(ALPHA_DEPTH_MIN)
@@ -368,16 +388,17 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
             for col in range(GRADIENT):
                 grad_listed[r, col] = zero
         b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
-        trans = np.ones(pixels, real)
-        behind = np.zeros(pixels, real)
-        gr, gg, gb, gd, ga = (np.zeros(pixels, real), np.zeros(pixels, real), np.zeros(pixels, real),
-                              np.zeros(pixels, real), np.zeros(pixels, real))
-        stop = np.zeros(pixels, np.int32)  # 0 outside the image: no fragment is composited there
+        st = _tile_state(10, tile_size, B_X, B_Y, real)
+        for p in range(tile_size * tile_size):
+            q = np.uint64(p)
+            st[B_TRANS + q] = one
+            st[B_BEHIND + q] = st[B_GR + q] = st[B_GG + q] = st[B_GB + q] = st[B_GD + q] = st[B_GA + q] = zero
+            st[B_STOP + q] = zero  # 0 outside the image: no fragment is composited there
         last = 0
         bg_gr = bg_gg = bg_gb = zero
         for py in range(py0, py1 + 1):
             for px in range(px0, px1 + 1):
-                p = (py - py0) * tile_size + (px - px0)
+                p = np.uint64((py - py0) * tile_size + (px - px0))
                 # rgb = colour + (1 - alpha) background, depth = accumulated depth / alpha (above 1e-6)
                 g0, g1, g2 = g_rgb[b, py, px, 0], g_rgb[b, py, px, 1], g_rgb[b, py, px, 2]
                 alpha = out[b, py, px, 4]
@@ -390,14 +411,15 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
                 if alpha > depth_min:
                     g3 = g_depth[b, py, px] / alpha
                     g4 -= g3 * depth_out[b, py, px]
-                gr[p], gg[p], gb[p], gd[p], ga[p] = g0, g1, g2, g3, g4
-                behind[p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
-                             + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
-                stop[p] = walked[b, py, px]
-                last = max(last, stop[p])
+                st[B_GR + p], st[B_GG + p], st[B_GB + p], st[B_GD + p], st[B_GA + p] = g0, g1, g2, g3, g4
+                st[B_BEHIND + p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
+                                    + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
+                stopped = walked[b, py, px]
+                st[B_STOP + p] = real(stopped)
+                last = max(last, stopped)
         grad_background[t, 0], grad_background[t, 1], grad_background[t, 2] = bg_gr, bg_gg, bg_gb
         for k in range(last):
-            k32 = np.int32(k)
+            k_real = real(k)
             e = start + k
             row0, row1 = _ellipse_rows(float(fragments[e, 1]), float(fragments[e, 10]), py0, py1)
             if row1 < row0:
@@ -410,24 +432,25 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
             # sums over the pixels: weights . grads, d/dopacity, d_sigma times dx, dy, dx^2, dx dy, dy^2
             s_r = s_g = s_b = s_d = s_o = s_x = s_y = s_xx = s_xy = s_yy = zero
             for j in range(lo, hi):
-                dx, dy = xs[j] - mx, ys[j] - my
+                dx, dy = st[B_X + j] - mx, st[B_Y + j] - my
                 sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
                 falloff = _exp_neg(min(max(sigma, zero), cap), real)
                 raw = o * falloff
                 alpha = min(alpha_max, raw)
-                live = (k32 < stop[j]) & (alpha >= alpha_min)
-                tr = trans[j]
+                live = (k_real < st[B_STOP + j]) & (alpha >= alpha_min)
+                tr = st[B_TRANS + j]
                 w = alpha * tr if live else zero
-                f_dot_g = col_r * gr[j] + col_g * gg[j] + col_b * gb[j] + depth * gd[j] + ga[j]
-                rest = behind[j] - w * f_dot_g
-                behind[j] = rest
+                gr, gg, gb, gd = st[B_GR + j], st[B_GG + j], st[B_GB + j], st[B_GD + j]
+                f_dot_g = col_r * gr + col_g * gg + col_b * gb + depth * gd + st[B_GA + j]
+                rest = st[B_BEHIND + j] - w * f_dot_g
+                st[B_BEHIND + j] = rest
                 keep = one - alpha
                 # dL/dalpha; 0 at the 0.99 clamp, where alpha does not depend on the Gaussian
                 d_alpha = tr * f_dot_g - rest / keep if live & (raw < alpha_max) else zero
-                s_r += w * gr[j]
-                s_g += w * gg[j]
-                s_b += w * gb[j]
-                s_d += w * gd[j]
+                s_r += w * gr
+                s_g += w * gg
+                s_b += w * gb
+                s_d += w * gd
                 s_o += d_alpha * falloff
                 d_sigma = -d_alpha * alpha
                 s_x += d_sigma * dx
@@ -435,7 +458,7 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
                 s_xx += d_sigma * dx * dx
                 s_xy += d_sigma * dx * dy
                 s_yy += d_sigma * dy * dy
-                trans[j] = tr * keep if live else tr
+                st[B_TRANS + j] = tr * keep if live else tr
             # d = pixel - mean: d sigma / d mean = -(conic d)
             grad_listed[e, 0], grad_listed[e, 1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
             grad_listed[e, 2], grad_listed[e, 3], grad_listed[e, 4] = half * s_xx, s_xy, half * s_yy

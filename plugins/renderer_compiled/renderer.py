@@ -14,6 +14,7 @@ from lsgsfw.types import Camera, GaussianScene, RenderOutput
 
 from .config import CompiledRendererConfig
 from .functions import RenderGaussians, View
+from .raster_kernels import TILE_MAX
 
 
 class CompiledRenderer(Renderer):
@@ -29,9 +30,10 @@ class CompiledRenderer(Renderer):
 
     def __init__(self, cfg: Any = None) -> None:
         self.cfg = to_schema(CompiledRendererConfig, cfg)
-        if self.cfg.tile_size <= 0 or self.cfg.num_threads < 0:
+        if not 0 < self.cfg.tile_size <= TILE_MAX or self.cfg.num_threads < 0:
             raise ValueError(
-                f"CompiledRendererConfig: tile_size must be positive and num_threads >= 0 (0 = torch's), got {self.cfg}"
+                f"CompiledRendererConfig: tile_size must be in 1..{TILE_MAX} and num_threads >= 0 (0 = torch's), "
+                f"got {self.cfg}"
             )
         if self.cfg.near <= 0 or self.cfg.far <= self.cfg.near:
             raise ValueError(f"CompiledRendererConfig: need 0 < near < far, got near={self.cfg.near} far={self.cfg.far}")

@@ -44,6 +44,9 @@ def test_defaults_and_bad_values():
         CompiledRenderer({"near": 0.0})
     with pytest.raises(ValueError, match="tile_size"):
         CompiledRenderer({"tile_size": 0})
+    with pytest.raises(ValueError, match="tile_size"):  # the kernels' per-tile state holds at most 32 x 32 pixels
+        CompiledRenderer({"tile_size": 33})
+    assert CompiledRenderer({"tile_size": 32}).cfg.tile_size == 32
     with pytest.raises(ValueError, match="num_threads"):
         CompiledRenderer({"num_threads": -1})
     with pytest.raises(ValueError, match="cam_from_world must be"):

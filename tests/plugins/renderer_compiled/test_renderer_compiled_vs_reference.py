@@ -16,7 +16,7 @@ from lsgsfw_plugins.renderer_torch.reference import reference_render
 
 
 @pytest.mark.parametrize("antialiased", [False, True])
-@pytest.mark.parametrize("tile_size", [4, 8, 16])
+@pytest.mark.parametrize("tile_size", [4, 8, 16, 32])
 def test_edge_cases_match_reference(antialiased, tile_size):
     """Gaussians behind the camera, at the near plane, off screen, huge, thin, invisible, and an opaque stack."""
     scene, pose = edge_case_scene(seed=1)
