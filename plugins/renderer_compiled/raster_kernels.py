@@ -368,7 +368,99 @@ def composite_forward(tile_start, fragments, background, tile_size, tiles_x, til
                 alpha_out[b, py, px] = alpha
 
 
-@njit(cache=True, parallel=True, fastmath={"reassoc", "contract"})
+@njit(cache=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+def _backward_tile(t, tile_start, fragments, background, tile_size, tiles_x, tiles_y, width, height, real, out, walked,
+                   depth_out, g_rgb, g_depth, g_alpha, grad_listed, grad_background):
+    """Tile ``t`` of :func:`composite_backward`."""
+    zero, one, half = real(0.0), real(1.0), real(0.5)
+    alpha_min, alpha_max, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(SIGMA_CAP)
+    bg_r, bg_g, bg_b, depth_min = background[0], background[1], background[2], real(ALPHA_DEPTH_MIN)
+    start, end = tile_start[t], tile_start[t + 1]
+    for r in range(start, end):
+        for col in range(GRADIENT):
+            grad_listed[r, col] = zero
+    b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
+    st = _tile_state(10, tile_size, B_X, B_Y, real)
+    for p in range(tile_size * tile_size):
+        q = np.uint64(p)
+        st[B_TRANS + q] = one
+        st[B_BEHIND + q] = st[B_GR + q] = st[B_GG + q] = st[B_GB + q] = st[B_GD + q] = st[B_GA + q] = zero
+        st[B_STOP + q] = zero  # 0 outside the image: no fragment is composited there
+    last = 0
+    bg_gr = bg_gg = bg_gb = zero
+    for py in range(py0, py1 + 1):
+        for px in range(px0, px1 + 1):
+            p = np.uint64((py - py0) * tile_size + (px - px0))
+            # rgb = colour + (1 - alpha) background, depth = accumulated depth / alpha (above 1e-6)
+            g0, g1, g2 = g_rgb[b, py, px, 0], g_rgb[b, py, px, 1], g_rgb[b, py, px, 2]
+            alpha = out[b, py, px, 4]
+            clear = one - alpha
+            bg_gr += clear * g0
+            bg_gg += clear * g1
+            bg_gb += clear * g2
+            g4 = g_alpha[b, py, px] - (g0 * bg_r + g1 * bg_g + g2 * bg_b)
+            g3 = zero
+            if alpha > depth_min:
+                g3 = g_depth[b, py, px] / alpha
+                g4 -= g3 * depth_out[b, py, px]
+            st[B_GR + p], st[B_GG + p], st[B_GB + p], st[B_GD + p], st[B_GA + p] = g0, g1, g2, g3, g4
+            st[B_BEHIND + p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
+                                + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
+            stopped = walked[b, py, px]
+            st[B_STOP + p] = real(stopped)
+            last = max(last, stopped)
+    grad_background[t, 0], grad_background[t, 1], grad_background[t, 2] = bg_gr, bg_gg, bg_gb
+    for k in range(last):
+        k_real = real(k)
+        e = start + k
+        row0, row1 = _ellipse_rows(float(fragments[e, 1]), float(fragments[e, 10]), py0, py1)
+        if row1 < row0:
+            continue
+        lo, hi = np.uint64((row0 - py0) * tile_size), np.uint64((row1 - py0 + 1) * tile_size)  # as in the forward
+        mx, my = fragments[e, 0] - real(px0), fragments[e, 1] - real(py0)
+        a, bb, c, o = fragments[e, 2], fragments[e, 3], fragments[e, 4], fragments[e, 5]
+        ha, hc = half * a, half * c
+        col_r, col_g, col_b, depth = fragments[e, 6], fragments[e, 7], fragments[e, 8], fragments[e, 9]
+        # sums over the pixels: weights . grads, d/dopacity, d_sigma times dx, dy, dx^2, dx dy, dy^2
+        s_r = s_g = s_b = s_d = s_o = s_x = s_y = s_xx = s_xy = s_yy = zero
+        for j in range(lo, hi):
+            dx, dy = st[B_X + j] - mx, st[B_Y + j] - my
+            sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
+            falloff = _exp_neg(min(max(sigma, zero), cap), real)
+            raw = o * falloff
+            alpha = min(alpha_max, raw)
+            live = (k_real < st[B_STOP + j]) & (alpha >= alpha_min)
+            tr = st[B_TRANS + j]
+            w = alpha * tr if live else zero
+            gr, gg, gb, gd = st[B_GR + j], st[B_GG + j], st[B_GB + j], st[B_GD + j]
+            f_dot_g = col_r * gr + col_g * gg + col_b * gb + depth * gd + st[B_GA + j]
+            rest = st[B_BEHIND + j] - w * f_dot_g
+            st[B_BEHIND + j] = rest
+            keep = one - alpha
+            # dL/dalpha; 0 at the 0.99 clamp, where alpha does not depend on the Gaussian
+            d_alpha = tr * f_dot_g - rest / keep if live & (raw < alpha_max) else zero
+            s_r += w * gr
+            s_g += w * gg
+            s_b += w * gb
+            s_d += w * gd
+            s_o += d_alpha * falloff
+            d_sigma = -d_alpha * alpha
+            s_x += d_sigma * dx
+            s_y += d_sigma * dy
+            s_xx += d_sigma * dx * dx
+            s_xy += d_sigma * dx * dy
+            s_yy += d_sigma * dy * dy
+            st[B_TRANS + j] = tr * keep if live else tr
+        # d = pixel - mean: d sigma / d mean = -(conic d)
+        grad_listed[e, 0], grad_listed[e, 1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
+        grad_listed[e, 2], grad_listed[e, 3], grad_listed[e, 4] = half * s_xx, s_xy, half * s_yy
+        grad_listed[e, 5], grad_listed[e, 6], grad_listed[e, 7] = s_o, s_r, s_g
+        grad_listed[e, 8], grad_listed[e, 9] = s_b, s_d
+
+
+# The parallel loop only calls the per-tile function: compiled on its own (error_model="numpy": no zero-division
+# test on rest / keep), its loop over the pixels runs ~12 % faster than the same body inside the prange loop.
+@njit(cache=True, parallel=True)
 def composite_backward(tile_start, fragments, background, tile_size, tiles_x, tiles_y, width, height, real, out, walked,
                        depth_out, g_rgb, g_depth, g_alpha, grad_listed, grad_background):
     """``grad_listed [R, GRADIENT]`` (``real``, every row written): the gradient of each listed (tile,
@@ -379,88 +471,6 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
     Then the same branch-free fragment-major walk, each pair's gradient summed over the tile's
     pixels in registers (``reassoc``: those sums may be vectorized). The part
     of ``out . g`` behind a fragment is ``out . g`` less the running sum of the fragments before it."""
-    zero, one, half = real(0.0), real(1.0), real(0.5)
-    alpha_min, alpha_max, cap = real(ALPHA_MIN), real(ALPHA_MAX), real(SIGMA_CAP)
-    bg_r, bg_g, bg_b, depth_min = background[0], background[1], background[2], real(ALPHA_DEPTH_MIN)
     for t in prange(tile_start.shape[0] - 1):
-        start, end = tile_start[t], tile_start[t + 1]
-        for r in range(start, end):
-            for col in range(GRADIENT):
-                grad_listed[r, col] = zero
-        b, px0, py0, px1, py1 = _tile_of(t, tiles_x, tiles_y, tile_size, width, height)
-        st = _tile_state(10, tile_size, B_X, B_Y, real)
-        for p in range(tile_size * tile_size):
-            q = np.uint64(p)
-            st[B_TRANS + q] = one
-            st[B_BEHIND + q] = st[B_GR + q] = st[B_GG + q] = st[B_GB + q] = st[B_GD + q] = st[B_GA + q] = zero
-            st[B_STOP + q] = zero  # 0 outside the image: no fragment is composited there
-        last = 0
-        bg_gr = bg_gg = bg_gb = zero
-        for py in range(py0, py1 + 1):
-            for px in range(px0, px1 + 1):
-                p = np.uint64((py - py0) * tile_size + (px - px0))
-                # rgb = colour + (1 - alpha) background, depth = accumulated depth / alpha (above 1e-6)
-                g0, g1, g2 = g_rgb[b, py, px, 0], g_rgb[b, py, px, 1], g_rgb[b, py, px, 2]
-                alpha = out[b, py, px, 4]
-                clear = one - alpha
-                bg_gr += clear * g0
-                bg_gg += clear * g1
-                bg_gb += clear * g2
-                g4 = g_alpha[b, py, px] - (g0 * bg_r + g1 * bg_g + g2 * bg_b)
-                g3 = zero
-                if alpha > depth_min:
-                    g3 = g_depth[b, py, px] / alpha
-                    g4 -= g3 * depth_out[b, py, px]
-                st[B_GR + p], st[B_GG + p], st[B_GB + p], st[B_GD + p], st[B_GA + p] = g0, g1, g2, g3, g4
-                st[B_BEHIND + p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
-                                    + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
-                stopped = walked[b, py, px]
-                st[B_STOP + p] = real(stopped)
-                last = max(last, stopped)
-        grad_background[t, 0], grad_background[t, 1], grad_background[t, 2] = bg_gr, bg_gg, bg_gb
-        for k in range(last):
-            k_real = real(k)
-            e = start + k
-            row0, row1 = _ellipse_rows(float(fragments[e, 1]), float(fragments[e, 10]), py0, py1)
-            if row1 < row0:
-                continue
-            lo, hi = np.uint64((row0 - py0) * tile_size), np.uint64((row1 - py0 + 1) * tile_size)  # as in the forward
-            mx, my = fragments[e, 0] - real(px0), fragments[e, 1] - real(py0)
-            a, bb, c, o = fragments[e, 2], fragments[e, 3], fragments[e, 4], fragments[e, 5]
-            ha, hc = half * a, half * c
-            col_r, col_g, col_b, depth = fragments[e, 6], fragments[e, 7], fragments[e, 8], fragments[e, 9]
-            # sums over the pixels: weights . grads, d/dopacity, d_sigma times dx, dy, dx^2, dx dy, dy^2
-            s_r = s_g = s_b = s_d = s_o = s_x = s_y = s_xx = s_xy = s_yy = zero
-            for j in range(lo, hi):
-                dx, dy = st[B_X + j] - mx, st[B_Y + j] - my
-                sigma = dx * (ha * dx + bb * dy) + hc * dy * dy
-                falloff = _exp_neg(min(max(sigma, zero), cap), real)
-                raw = o * falloff
-                alpha = min(alpha_max, raw)
-                live = (k_real < st[B_STOP + j]) & (alpha >= alpha_min)
-                tr = st[B_TRANS + j]
-                w = alpha * tr if live else zero
-                gr, gg, gb, gd = st[B_GR + j], st[B_GG + j], st[B_GB + j], st[B_GD + j]
-                f_dot_g = col_r * gr + col_g * gg + col_b * gb + depth * gd + st[B_GA + j]
-                rest = st[B_BEHIND + j] - w * f_dot_g
-                st[B_BEHIND + j] = rest
-                keep = one - alpha
-                # dL/dalpha; 0 at the 0.99 clamp, where alpha does not depend on the Gaussian
-                d_alpha = tr * f_dot_g - rest / keep if live & (raw < alpha_max) else zero
-                s_r += w * gr
-                s_g += w * gg
-                s_b += w * gb
-                s_d += w * gd
-                s_o += d_alpha * falloff
-                d_sigma = -d_alpha * alpha
-                s_x += d_sigma * dx
-                s_y += d_sigma * dy
-                s_xx += d_sigma * dx * dx
-                s_xy += d_sigma * dx * dy
-                s_yy += d_sigma * dy * dy
-                st[B_TRANS + j] = tr * keep if live else tr
-            # d = pixel - mean: d sigma / d mean = -(conic d)
-            grad_listed[e, 0], grad_listed[e, 1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
-            grad_listed[e, 2], grad_listed[e, 3], grad_listed[e, 4] = half * s_xx, s_xy, half * s_yy
-            grad_listed[e, 5], grad_listed[e, 6], grad_listed[e, 7] = s_o, s_r, s_g
-            grad_listed[e, 8], grad_listed[e, 9] = s_b, s_d
+        _backward_tile(t, tile_start, fragments, background, tile_size, tiles_x, tiles_y, width, height, real, out,
+                       walked, depth_out, g_rgb, g_depth, g_alpha, grad_listed, grad_background)
