@@ -88,10 +88,10 @@ def test_mask_none_is_the_full_image_as_rendered(override):
 
 
 def test_the_defaults_keep_their_mask():
-    """refiner.mask=none changed meaning; the default pipeline did not."""
+    """refiner.mask=none changed meaning; the default mask is the Laplacian one (min_alpha 0.9 since the survey dev-set measurement)."""
     cfg = composed()
     assert OmegaConf.to_container(cfg.refiner.mask) == {
-        "name": "laplacian", "patch_size": 8, "tau_mode": "quantile", "tau": 0.3, "min_alpha": 0.5, "min_mask_fraction": 0.05,
+        "name": "laplacian", "patch_size": 8, "tau_mode": "quantile", "tau": 0.3, "min_alpha": 0.9, "min_mask_fraction": 0.05,
         "standardize": True}
     assert cfg.refiner.pose_parameters == "increment" and cfg.refiner.scheduler_t_max == 0
 

@@ -20,7 +20,7 @@ class AlphaValidMaskConfig:
     """The pixels rendered with enough alpha (``refiner/mask=alpha_valid``)."""
 
     name: str = "alpha_valid"
-    min_alpha: float = 0.5  # pixels whose initial render has lower alpha are ignored
+    min_alpha: float = 0.9  # pixels whose initial render has lower alpha are ignored (as refiner/mask=laplacian)
     standardize: bool = True  # per-channel standardisation over the kept pixels before the L1
 
 

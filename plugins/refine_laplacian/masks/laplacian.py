@@ -26,7 +26,10 @@ class LaplacianMaskConfig:
     patch_size: int = 8  # pixels (at the refinement resolution) per side of a patch
     tau_mode: str = "quantile"  # quantile: tau is a quantile of the patch scores; absolute: a score
     tau: float = 0.3
-    min_alpha: float = 0.5  # pixels whose initial render has lower alpha are ignored (0: keep all)
+    # pixels whose initial render has lower alpha are ignored (0: keep all). 0.9, not 0.5: a pixel the map
+    # covers only partly (a hole where Gaussians are missing, a thinned blurry region, the map's edge)
+    # blends in the background and pulls the pose off; measured on the survey dev set (README)
+    min_alpha: float = 0.9
     min_mask_fraction: float = 0.05  # a mask keeping fewer pixels than this falls back to the valid pixels
     # standardise query and render per channel (mean, std over the kept pixels) before the L1, so an
     # exposure / white-balance change between the query and the map does not bias the pose
