@@ -7,8 +7,8 @@ end-to-end tests. The sizes are the smallest measured to keep the assertions mea
 preset (10 database, 5 query photos at 160x120), a fit of FIT_ITERATIONS capped at
 FIT_MAX_GAUSSIANS (at 150 iterations the map is too blurred for PnP: 3 of 5 queries failed; at 200
 one query's Phase 2 was 8 degrees off), QUERY_LIMIT queries and a refinement of REFINER_ITERATIONS.
-Measured on the 2 shared cores: 85-90 s of CPU for the whole test (one thread throughout), 134 s
-wall at load average ~1.5, 185 s at 4.
+Measured on the 2 shared cores: 80-90 s of CPU for the whole test (one thread throughout), 84 s
+wall at load average ~2, 185 s at 4.
 """
 
 from __future__ import annotations
