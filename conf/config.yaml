@@ -4,7 +4,7 @@
 defaults:
   - lsgsfw_base
   - dataset: synthetic_uav
-  - renderer: compiled  # numba kernels, compiled once on first use; renderer=torch is the eager-PyTorch twin
+  - renderer: torch
   - retriever: anyloc
   - relpose: opencv
   - searcher: pnp
