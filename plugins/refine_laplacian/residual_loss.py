@@ -9,6 +9,8 @@ level, so the losses of its iterations stay comparable).
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 RESIDUAL_LOSSES = ("l1", "log_l1")
@@ -25,7 +27,7 @@ def residual_scale(residual: torch.Tensor, weights: torch.Tensor, multiple: floa
 def residual_loss(residual: torch.Tensor, kind: str, scale: float) -> torch.Tensor:
     """Per-pixel loss ``[h, w]`` of the non-negative ``residual`` ``[h, w]``: ``r`` (``l1``) or
     ``c log(1 + r / c)`` (``log_l1``, ``c = scale``: slope 1 at 0, ``c / (c + r)`` beyond)."""
-    if kind == "l1" or not torch.isfinite(torch.tensor(scale)):
+    if kind == "l1" or not math.isfinite(scale):  # per iteration: no tensor built for the check
         return residual
     if kind == "log_l1":
         return scale * torch.log1p(residual / scale)
