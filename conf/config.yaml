@@ -4,7 +4,7 @@
 defaults:
   - lsgsfw_base
   - dataset: synthetic_uav
-  - renderer: torch
+  - renderer: compiled  # numba kernels, compiled once on first use; renderer=torch is the eager-PyTorch twin
   - retriever: anyloc
   - relpose: opencv
   - searcher: pnp

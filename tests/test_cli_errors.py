@@ -247,4 +247,4 @@ def test_a_cpu_only_renderer_is_refused_on_cuda(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)  # as on a GPU machine: the renderer is what is refused
     code = localize(tmp_path / "run", "dataset=colmap", f"dataset.root={tmp_path / 'nowhere'}", "pipeline.device=cuda")
-    assert_refused(tmp_path / "run", code, capsys, "pipeline.device=cuda: renderer=torch runs on cpu only", "renderer=gsplat")
+    assert_refused(tmp_path / "run", code, capsys, "pipeline.device=cuda: renderer=compiled runs on cpu only", "renderer=gsplat")

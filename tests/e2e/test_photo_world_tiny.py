@@ -6,9 +6,12 @@ generator and the trainer too; the retrieval model comes from ``LSGSFW_CACHE`` a
 end-to-end tests. The sizes are the smallest measured to keep the assertions meaningful: the tiny
 preset (10 database, 5 query photos at 160x120), a fit of FIT_ITERATIONS capped at
 FIT_MAX_GAUSSIANS (at 150 iterations the map is too blurred for PnP: 3 of 5 queries failed; at 200
-one query's Phase 2 was 8 degrees off), QUERY_LIMIT queries and a refinement of REFINER_ITERATIONS.
-Measured on the 2 shared cores: 80-90 s of CPU for the whole test (one thread throughout), 84 s
-wall at load average ~2, 185 s at 4.
+one query's Phase 2 was 8 degrees off), all QUERY_LIMIT queries and a refinement of REFINER_ITERATIONS.
+All five queries, because on a map this coarse Phase 3 settles 0.15-0.6 degrees from the truth: a
+query whose Phase 2 is already closer gets no better, and with three queries the medians' ratio
+rested on one query (renderer=torch and renderer=compiled differ in the last bits of their renders,
+which moved two Phase-2 poses and the 3-query ratio from 0.28 to 0.89; with five: 0.12 and 0.31).
+Measured on the 2 shared cores: about 75 s of CPU for the whole test (one thread throughout).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.ci]
 LSGSFW = [sys.executable, "-m", "lsgsfw.cli"]
 FIT_ITERATIONS = 300
 FIT_MAX_GAUSSIANS = 6000
-QUERY_LIMIT = 3
+QUERY_LIMIT = 5
 REFINER_ITERATIONS = 70
 # measured held-out PSNR (see test_the_map_reaches_the_held_out_psnr) of the tiny world's map after
 # 1 / 150 / 200 / 300 iterations: 17.8 / 19.8 / 20.4 / 21.0 dB (300 at the 8000 cap: 21.4)
