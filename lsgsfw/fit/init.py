@@ -101,20 +101,24 @@ def subsample(points: PointCloud, limit: int, generator: torch.Generator) -> Poi
     return PointCloud(points.xyz[keep], points.rgb[keep])
 
 
-def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int, generator: torch.Generator) -> Initialisation:
-    """The initial Gaussians for ``cfg`` (an :class:`~lsgsfw.fit.config.InitConfig`).
+def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int, generator: torch.Generator,
+               max_gaussians: int = 0) -> Initialisation:
+    """The initial Gaussians for ``cfg`` (an :class:`~lsgsfw.fit.config.InitConfig`), at most
+    ``max_gaussians`` of them when it is positive (the densification cap holds from the start).
 
     ``source=points`` without sparse points is a ValueError; ``auto`` falls back to random points.
     """
     if cfg.source == "points" and points is None:
         raise ValueError("fit.init.source=points, but the dataset has no sparse points (use fit.init.source=auto or random)")
     if points is not None and cfg.source in ("auto", "points"):
-        chosen, source = subsample(points, cfg.max_points, generator), "points"
+        limit = min((n for n in (int(cfg.max_points), max_gaussians) if n > 0), default=0)  # 0: keep all
+        chosen, source = subsample(points, limit, generator), "points"
     else:
         depth = (float(cfg.random_depth[0]), float(cfg.random_depth[1]))
         if not 0 < depth[0] < depth[1]:
             raise ValueError(f"fit.init.random_depth must be 0 < near < far, got {list(cfg.random_depth)}")
-        chosen, source = random_frustum_points(views, int(cfg.num_random), depth, scene_extent(views), generator), "random"
+        count = min(int(cfg.num_random), max_gaussians) if max_gaussians > 0 else int(cfg.num_random)
+        chosen, source = random_frustum_points(views, count, depth, scene_extent(views), generator), "random"
     return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
 
 

@@ -133,7 +133,8 @@ def _start_or_resume(cfg: DictConfig, dataset, inputs: TrainerInputs, out_dir: P
         return Trainer.from_state(inputs, cfg.fit, state["trainer"]), str(state["init_source"])
     generator = torch.Generator().manual_seed(int(cfg.seed))
     try:
-        init = initialise(dataset.load_points(), inputs.views, cfg.fit.init, int(cfg.fit.sh_degree), generator)
+        init = initialise(dataset.load_points(), inputs.views, cfg.fit.init, int(cfg.fit.sh_degree), generator,
+                          max_gaussians=int(cfg.fit.densify.max_gaussians))
     except ValueError as error:
         raise ConfigError(str(error)) from error
     log.info("initialised %d Gaussians from %s", len(init.params), "the dataset's sparse points" if init.source == "points" else "random points in the frusta")

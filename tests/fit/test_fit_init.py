@@ -73,6 +73,12 @@ class TestInitialise:
         init = initialise(jittered_points(), views, InitConfig(max_points=50), 0, torch.Generator().manual_seed(0))
         assert len(init.params) == 50
 
+    def test_the_gaussian_cap_holds_for_the_initial_points(self, views):
+        points = jittered_points()
+        capped = initialise(points, views, InitConfig(), 0, torch.Generator().manual_seed(0), max_gaussians=40)
+        random = initialise(None, views, InitConfig(num_random=300), 0, torch.Generator().manual_seed(0), max_gaussians=40)
+        assert len(points) > 40 and len(capped.params) == 40 and len(random.params) == 40
+
     def test_source_points_without_points_is_refused(self, views):
         with pytest.raises(ValueError, match="no sparse points"):
             initialise(None, views, InitConfig(source="points"), 0, torch.Generator())
