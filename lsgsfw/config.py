@@ -57,6 +57,11 @@ class PipelineConfig:
     # ["confidence"]; searcher=pnp: inliers / 100) is taken without searching the remaining
     # candidates (retrieval puts the best-verified one first). inf: search every candidate.
     accept_search_confidence: float = 1.0
+    # When no candidate gives a Phase-2 result from its render, search the real candidates once more
+    # with their database photos, for a searcher that can use one (searcher=pnp): a render of a
+    # degraded map can leave too few feature matches where the photo still has them. Queries that
+    # succeed from the renders never reach the retry.
+    retry_search_with_photo: bool = False
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import torch
@@ -61,6 +61,7 @@ class Localizer:
     anchor_radius: int = 2
     min_confidence: float = 0.3  # below this the query is flagged as a (self-declared) failure
     accept_search_confidence: float = math.inf  # a search result this confident ends the candidate loop
+    retry_search_with_photo: bool = False  # no result from the renders: search again with the database photos
 
     def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
         """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
@@ -133,17 +134,9 @@ class Localizer:
                 problem = problems[index]
                 if problem is None or info["relpose_trusted"] != trusted:
                     continue
-                t0 = time.perf_counter()
-                try:
-                    result = self.stages.searcher.search(problem, self.scene, self.stages.renderer)
-                    if not torch.isfinite(result.cam_from_world).all():
-                        raise StageError("search", "the searcher returned a non-finite pose")
-                except (StageError, ValueError, RuntimeError) as error:  # one bad candidate does not sink the query
-                    info["error"] = f"{type(error).__name__}: {error}"
+                result = self._search_candidate(problem, info, outcome)
+                if result is None:
                     continue
-                finally:
-                    outcome.timings["search"] += time.perf_counter() - t0
-                info["loss"] = float(result.loss)
                 if best is None or result.loss < best.loss:
                     best = result
                 # the searcher's own confidence (e.g. PnP inliers) may make the other candidates unnecessary
@@ -152,9 +145,53 @@ class Localizer:
                     best = result
             if best is not None:
                 break
+        if best is None and self.retry_search_with_photo and getattr(self.stages.searcher, "accepts_reference_photo", False) \
+                and not getattr(self.stages.searcher, "uses_reference_photo", False):
+            best = self._retry_with_photos(camera, hits, problems, infos, outcome)
         outcome.diagnostics["candidates"] = infos
         if best is None:
             raise StageError("search", "no retrieval candidate gave a result: " + "; ".join(i.get("error", "") for i in infos))
+        return best
+
+    def _search_candidate(self, problem: SearchProblem, info: dict, outcome: QueryOutcome) -> SearchResult | None:
+        """One candidate's search; a failure is written to ``info["error"]`` and gives None."""
+        t0 = time.perf_counter()
+        try:
+            result = self.stages.searcher.search(problem, self.scene, self.stages.renderer)
+            if not torch.isfinite(result.cam_from_world).all():
+                raise StageError("search", "the searcher returned a non-finite pose")
+        except (StageError, ValueError, RuntimeError) as error:  # one bad candidate does not sink the query
+            info["error"] = f"{type(error).__name__}: {error}"
+            return None
+        finally:
+            outcome.timings["search"] += time.perf_counter() - t0
+        info["loss"] = float(result.loss)
+        return result
+
+    def _retry_with_photos(self, camera: Camera, hits: list[RetrievalHit], problems: list[SearchProblem | None], infos: list[dict],
+                           outcome: QueryOutcome) -> SearchResult | None:
+        """The candidates searched again, each with its database photo in place of the render for
+        matching (``pipeline.retry_search_with_photo``); the lowest loss wins, a confident result
+        ends the loop as in the first pass. Each candidate's outcome goes to ``info["photo_retry"]``."""
+        best: SearchResult | None = None
+        outcome.diagnostics["search_retry"] = "photo"
+        for hit, problem, info in zip(hits, problems, infos):
+            if problem is None:
+                continue
+            retry: dict[str, Any] = {}
+            photo = self._reference_photo(hit, camera, retry, wanted=True)
+            info["photo_retry"] = retry
+            if photo is None:
+                retry.setdefault("error", "no database photo (a rendered view, or other intrinsics)")
+                continue
+            result = self._search_candidate(replace(problem, ref_image=photo), retry, outcome)
+            if result is None:
+                continue
+            if best is None or result.loss < best.loss:
+                best = result
+            if float(result.diagnostics.get("confidence", 0.0)) >= self.accept_search_confidence:
+                retry["accepted"] = True
+                return result
         return best
 
     def _search_problem(self, query, camera, hit, outcome, info) -> SearchProblem | None:
@@ -196,10 +233,11 @@ class Localizer:
             ref_render=ref_render, ref_camera=camera, ref_image=self._reference_photo(hit, camera, info),
         )
 
-    def _reference_photo(self, hit: RetrievalHit, camera: Camera, info: dict) -> torch.Tensor | None:
-        """The candidate's database photo ``[H, W, 3]`` for a searcher that asks for it, when it was
-        taken with the query's intrinsics (the render it pairs with uses those); None otherwise."""
-        if not getattr(self.stages.searcher, "uses_reference_photo", False) or hit.source != "real":
+    def _reference_photo(self, hit: RetrievalHit, camera: Camera, info: dict, wanted: bool = False) -> torch.Tensor | None:
+        """The candidate's database photo ``[H, W, 3]`` for a searcher that asks for it (or when
+        ``wanted``), when it was taken with the query's intrinsics (the render it pairs with uses
+        those); None otherwise."""
+        if not (wanted or getattr(self.stages.searcher, "uses_reference_photo", False)) or hit.source != "real":
             return None
         if (hit.view.camera.width, hit.view.camera.height) != (camera.width, camera.height) or not torch.allclose(
                 hit.view.camera.K.double(), camera.K.double()):

@@ -209,7 +209,8 @@ def make_localizer(cfg: DictConfig, stages: Stages, scene) -> Localizer:
     pipeline = cfg.pipeline
     return Localizer(stages, scene, phases=pipeline.phases, relpose_min_confidence=pipeline.relpose_min_confidence,
                      min_confidence=pipeline.min_confidence, accept_search_confidence=pipeline.accept_search_confidence,
-                     anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius)
+                     anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius,
+                     retry_search_with_photo=pipeline.retry_search_with_photo)
 
 
 def run_localization(cfg: DictConfig) -> dict[str, Any]:

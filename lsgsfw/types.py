@@ -217,8 +217,9 @@ class SearchProblem:
         ref_render: the render at the reference pose (RGB + expected depth + alpha).
         ref_camera: intrinsics of ``ref_render``.
         ref_image: ``[H, W, 3]`` the database photo taken at the reference pose, with ``ref_camera``;
-            given only to a searcher that asks for it (``uses_reference_photo``) and only for a real
-            database view with the query's intrinsics (None otherwise, e.g. a DB-augmentation view).
+            given only to a searcher that asks for it (``uses_reference_photo``, or on the retry of
+            ``pipeline.retry_search_with_photo``) and only for a real database view with the query's
+            intrinsics (None otherwise, e.g. a DB-augmentation view).
     """
 
     query: torch.Tensor

@@ -137,3 +137,41 @@ def test_a_searcher_that_asks_for_the_database_photo_gets_it_and_no_other_does(s
             assert all(torch.equal(image, photos[name]) for image, name in zip(seen, searched))
         else:
             assert all(image is None for image in seen)
+
+
+def test_no_result_from_the_renders_retries_with_the_database_photos(setting):
+    """pipeline.retry_search_with_photo: a searcher that finds nothing in any render (here a test
+    double that refuses a problem without a photo) gets a second pass with the candidates' photos;
+    without the option the query fails, and a query that succeeds from the renders sees no photo."""
+    renderer, camera, database, retriever = setting
+    pnp = type(_component("searcher", "pnp"))
+
+    class NeedsPhoto(pnp):
+        def search(self, problem, scene, renderer):
+            if problem.ref_image is None:
+                raise ValueError("PnP: too few correspondences in the render (test double)")
+            return super().search(problem, scene, renderer)
+
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    query = renderer.render(None, camera, gt).rgb.float()
+    searcher = NeedsPhoto(OmegaConf.structured(get_registry().get("searcher", "pnp").schema))
+    stages = Stages(renderer, retriever, _component("relpose", "opencv"), searcher, None)
+    outcome = Localizer(stages, ground_grid_scene(), phases=2, retry_search_with_photo=True).localize(query, camera, QueryOutcome())
+    assert outcome.diagnostics["search_retry"] == "photo"
+    retried = [c["photo_retry"] for c in outcome.diagnostics["candidates"] if "photo_retry" in c]
+    assert retried and any("loss" in r for r in retried)
+    assert all("too few correspondences in the render" in c["error"] for c in outcome.diagnostics["candidates"] if "photo_retry" in c)
+    assert float(rotation_error_deg(outcome.poses[2], gt)) < 1.0
+    with pytest.raises(StageError, match="no retrieval candidate gave a result"):
+        Localizer(stages, ground_grid_scene(), phases=2).localize(query, camera, QueryOutcome())
+
+    seen = []
+
+    class Recording(pnp):
+        def search(self, problem, scene, renderer):
+            seen.append(problem.ref_image)
+            return super().search(problem, scene, renderer)
+
+    plain = Stages(renderer, retriever, _component("relpose", "opencv"), Recording(OmegaConf.structured(get_registry().get("searcher", "pnp").schema)), None)
+    succeeded = Localizer(stages=plain, scene=ground_grid_scene(), phases=2, retry_search_with_photo=True).localize(query, camera, QueryOutcome())
+    assert seen and all(image is None for image in seen) and "search_retry" not in succeeded.diagnostics

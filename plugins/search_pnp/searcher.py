@@ -40,6 +40,7 @@ class PnPSearcher(Searcher):
     """Phase 2 from structure: ignores the relative rotation and the anchor, uses the render's depth."""
 
     uses_relative_pose = False
+    accepts_reference_photo = True  # matched with the photo whenever the problem carries one
 
     def __init__(self, cfg: PnPSearchConfig | None = None) -> None:
         self.cfg = cfg if cfg is not None else PnPSearchConfig()
@@ -92,7 +93,7 @@ class PnPSearcher(Searcher):
     def search(self, problem: SearchProblem, scene: GaussianScene, renderer: Renderer) -> SearchResult:
         """Raises ValueError when too few correspondences support a pose (the candidate gives none)."""
         cfg = self.cfg
-        photo = problem.ref_image if self.uses_reference_photo else None
+        photo = problem.ref_image  # given on every candidate with reference=photo, or on the pipeline's retry
         solution, info = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera, problem.ref_cam_from_world.double(), photo)
         if solution is None:
             raise ValueError(f"PnP: too few correspondences ({info}) for at least {cfg.min_inliers} inliers")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -99,7 +101,8 @@ def test_search_refuses_a_featureless_candidate(camera, scene):
 def test_reference_photo_is_matched_instead_of_the_render(renderer, camera, scene):
     """reference=photo matches the query with the database photo and lifts with the render's depth: a
     candidate whose render lost its texture (a poorly reconstructed map) still gives the pose from its
-    photo, and the render-matching default refuses it."""
+    photo, and the render-matching default refuses it unless the problem carries the photo (the
+    pipeline's retry_search_with_photo)."""
     case = plane_search_problem(renderer, camera, rotation_error_deg=5.0)
     case.problem.ref_image = case.problem.ref_render.rgb.clone()  # the photo: what the map should have shown
     case.problem.ref_render.rgb[:] = 0.5
@@ -108,8 +111,13 @@ def test_reference_photo_is_matched_instead_of_the_render(renderer, camera, scen
     result = searcher.search(case.problem, scene, renderer)
     assert float(rotation_error_deg(result.cam_from_world, case.gt_cam_from_world)) < 0.2
     assert result.diagnostics["rounds"][0]["reference"] == "photo"
+    default = PnPSearcher(PnPSearchConfig(rounds=1))
+    assert default.accepts_reference_photo
     with pytest.raises(ValueError, match="PnP"):
-        PnPSearcher(PnPSearchConfig(rounds=1)).search(case.problem, scene, renderer)
+        default.search(dataclasses.replace(case.problem, ref_image=None), scene, renderer)
+    retried = default.search(case.problem, scene, renderer)
+    assert retried.diagnostics["rounds"][0]["reference"] == "photo"
+    assert float(rotation_error_deg(retried.cam_from_world, case.gt_cam_from_world)) < 0.2
 
 
 def test_an_unknown_reference_is_a_clear_error():
