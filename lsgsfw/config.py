@@ -60,8 +60,10 @@ class PipelineConfig:
     # When no candidate gives a Phase-2 result from its render, search the real candidates once more
     # with their database photos, for a searcher that can use one (searcher=pnp): a render of a
     # degraded map can leave too few feature matches where the photo still has them. Queries that
-    # succeed from the renders never reach the retry.
-    retry_search_with_photo: bool = False
+    # succeed from the renders never reach the retry. Dev seeds 4 and 5 of survey_city_low (every second
+    # query): 3 of 10 queries had no result from the renders; the retry localized all 3 (0.22-0.60 deg,
+    # 0.16-0.40 m after Phase 3).
+    retry_search_with_photo: bool = True
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
 
