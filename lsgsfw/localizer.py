@@ -112,7 +112,9 @@ class Localizer:
         misaligned view, so a fallback candidate must not outrank a trusted one (and need not be
         rendered Ns+1 times when it cannot win). A searcher that estimates the whole pose (PnP) skips
         RelPose; every candidate is then trusted, taken in retrieval order, and the first result whose
-        ``diagnostics["confidence"]`` reaches ``accept_search_confidence`` ends the loop.
+        ``diagnostics["confidence"]`` reaches ``accept_search_confidence`` ends the loop. When no
+        candidate gives a result and ``retry_search_with_photo`` is set, a searcher that accepts a
+        reference photo gets one more pass with the candidates' database photos.
         """
         assert self.stages.relpose is not None and self.stages.searcher is not None
         outcome.timings.setdefault("relpose", 0.0)
@@ -150,7 +152,8 @@ class Localizer:
             best = self._retry_with_photos(camera, hits, problems, infos, outcome)
         outcome.diagnostics["candidates"] = infos
         if best is None:
-            raise StageError("search", "no retrieval candidate gave a result: " + "; ".join(i.get("error", "") for i in infos))
+            retried = " (nor with their database photos)" if "search_retry" in outcome.diagnostics else ""
+            raise StageError("search", f"no retrieval candidate gave a result{retried}: " + "; ".join(i.get("error", "") for i in infos))
         return best
 
     def _search_candidate(self, problem: SearchProblem, info: dict, outcome: QueryOutcome) -> SearchResult | None:

@@ -162,8 +162,16 @@ def test_no_result_from_the_renders_retries_with_the_database_photos(setting):
     assert retried and any("loss" in r for r in retried)
     assert all("too few correspondences in the render" in c["error"] for c in outcome.diagnostics["candidates"] if "photo_retry" in c)
     assert float(rotation_error_deg(outcome.poses[2], gt)) < 1.0
-    with pytest.raises(StageError, match="no retrieval candidate gave a result"):
+    with pytest.raises(StageError, match="no retrieval candidate gave a result: "):
         Localizer(stages, ground_grid_scene(), phases=2).localize(query, camera, QueryOutcome())
+
+    class NeverFinds(pnp):
+        def search(self, problem, scene, renderer):
+            raise ValueError("PnP: too few correspondences (test double)")
+
+    hopeless = Stages(renderer, retriever, _component("relpose", "opencv"), NeverFinds(OmegaConf.structured(get_registry().get("searcher", "pnp").schema)), None)
+    with pytest.raises(StageError, match=r"gave a result \(nor with their database photos\)"):
+        Localizer(hopeless, ground_grid_scene(), phases=2, retry_search_with_photo=True).localize(query, camera, QueryOutcome())
 
     seen = []
 
