@@ -142,7 +142,7 @@ class Localizer:
                 if best is None or result.loss < best.loss:
                     best = result
                 # the searcher's own confidence (e.g. PnP inliers) may make the other candidates unnecessary
-                if float(result.diagnostics.get("confidence", 0.0)) >= self.accept_search_confidence:
+                if self._accepts(result):
                     info["accepted"] = accepted = True
                     best = result
             if best is not None:
@@ -155,6 +155,10 @@ class Localizer:
             retried = " (nor with their database photos)" if "search_retry" in outcome.diagnostics else ""
             raise StageError("search", f"no retrieval candidate gave a result{retried}: " + "; ".join(i.get("error", "") for i in infos))
         return best
+
+    def _accepts(self, result: SearchResult) -> bool:
+        """Is the searcher's own confidence (e.g. PnP inliers / 100) enough to end the candidate loop?"""
+        return float(result.diagnostics.get("confidence", 0.0)) >= self.accept_search_confidence
 
     def _search_candidate(self, problem: SearchProblem, info: dict, outcome: QueryOutcome) -> SearchResult | None:
         """One candidate's search; a failure is written to ``info["error"]`` and gives None."""
@@ -192,7 +196,7 @@ class Localizer:
                 continue
             if best is None or result.loss < best.loss:
                 best = result
-            if float(result.diagnostics.get("confidence", 0.0)) >= self.accept_search_confidence:
+            if self._accepts(result):
                 retry["accepted"] = True
                 return result
         return best
