@@ -101,6 +101,11 @@ def subsample(points: PointCloud, limit: int, generator: torch.Generator) -> Poi
     return PointCloud(points.xyz[keep], points.rgb[keep])
 
 
+def _capped(count: int, cap: int) -> int:
+    """``count`` at most ``cap`` when the cap is positive (0: no cap)."""
+    return min(count, cap) if cap > 0 else count
+
+
 def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int, generator: torch.Generator,
                max_gaussians: int = 0) -> Initialisation:
     """The initial Gaussians for ``cfg`` (an :class:`~lsgsfw.fit.config.InitConfig`), at most
@@ -111,13 +116,13 @@ def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int
     if cfg.source == "points" and points is None:
         raise ValueError("fit.init.source=points, but the dataset has no sparse points (use fit.init.source=auto or random)")
     if points is not None and cfg.source in ("auto", "points"):
-        limit = min((n for n in (int(cfg.max_points), max_gaussians) if n > 0), default=0)  # 0: keep all
-        chosen, source = subsample(points, limit, generator), "points"
+        wanted = int(cfg.max_points) if cfg.max_points > 0 else len(points)  # max_points 0: every point
+        chosen, source = subsample(points, _capped(wanted, max_gaussians), generator), "points"
     else:
         depth = (float(cfg.random_depth[0]), float(cfg.random_depth[1]))
         if not 0 < depth[0] < depth[1]:
             raise ValueError(f"fit.init.random_depth must be 0 < near < far, got {list(cfg.random_depth)}")
-        count = min(int(cfg.num_random), max_gaussians) if max_gaussians > 0 else int(cfg.num_random)
+        count = _capped(int(cfg.num_random), max_gaussians)
         chosen, source = random_frustum_points(views, count, depth, scene_extent(views), generator), "random"
     return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
 
