@@ -115,7 +115,7 @@ class SyntheticUAVConfig(DatasetConfig):
     # gaussian: photos and map drawn by the Gaussian renderer; photo: ray-cast photos of the same
     # layout and flight, the map fitted to them with lsgsfw fit (lsgsfw/data/photo_world/)
     world: str = choice("gaussian", ("gaussian", "photo"))
-    map: Optional[str] = None  # world=photo: use this map instead of fitting one
+    map: Optional[str] = None  # this map instead of the world's (gaussian: its degraded map; photo: the fitted one)
     fit_iterations: Optional[int] = None  # world=photo: iterations of the fit (null: lsgsfw fit's default)
     seed: int = 0
     cache_dir: str = "${cache_dir}/synthetic_uav"

@@ -133,6 +133,16 @@ def test_tiny_round_trips_through_the_loader(tiny_dataset):
     assert len(dataset.load_scene()) != len(gt)  # the localizer gets the degraded map
 
 
+def test_dataset_map_replaces_the_degraded_map(tiny_dataset, tmp_path):
+    """dataset.map on the Gaussian world loads that map (here the ground truth); a missing file is named."""
+    cfg, dataset = tiny_dataset
+    gt_path = dataset.metadata["synthetic_uav"]["gt_map_path"]
+    with_gt = load_synthetic_uav(SyntheticUAVConfig(preset="tiny", cache_dir=cfg.cache_dir, map=gt_path))
+    assert len(with_gt.load_scene()) == len(read_ply(gt_path)) != len(dataset.load_scene())
+    with pytest.raises(FileNotFoundError, match="dataset.map=.*no such map file"):
+        load_synthetic_uav(SyntheticUAVConfig(preset="tiny", cache_dir=cfg.cache_dir, map=str(tmp_path / "missing.ply")))
+
+
 def test_images_are_renders_of_the_ground_truth(tiny_dataset):
     """A database image equals a fresh render of gt_map.ply at its pose (up to PNG quantisation)."""
     from lsgsfw_plugins.renderer_torch import TorchRenderer

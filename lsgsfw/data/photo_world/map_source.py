@@ -97,14 +97,19 @@ def fit_map(root: Path, iterations: int | None, fit: Callable[[Any], dict] | Non
     return final / "map.ply"
 
 
+def explicit_map(value: str) -> Path:
+    """The map file a user gave as ``dataset.map`` (absolute); FileNotFoundError naming it when missing."""
+    path = Path(str(value)).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(f"dataset.map={value}: no such map file")
+    return path.resolve()
+
+
 def resolve_map(root: Path, explicit: str | None, iterations: int | None, required: bool, fit: Callable[[Any], dict] | None = None) -> Path | None:
     """The map of the photo world at ``root`` (see module doc); None when not ``required`` and
     there is none yet (``lsgsfw fit`` on this dataset makes one)."""
     if explicit:
-        path = Path(str(explicit)).expanduser()
-        if not path.is_file():
-            raise FileNotFoundError(f"dataset.map={explicit}: no such map file")
-        return path.resolve()
+        return explicit_map(explicit)
     cached = fit_dir(root, iterations) / "map.ply"
     if cached.is_file():
         return cached

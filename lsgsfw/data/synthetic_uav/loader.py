@@ -137,7 +137,14 @@ def load_synthetic_uav(cfg: Any, renderer: Any = None) -> Dataset:
         return load_photo_world(cfg)
     preset, params = params_from_config(cfg)
     root = ensure_generated(resolve_cache_dir(cfg), preset, params, renderer=renderer)
-    dataset = load_colmap_dataset_dir(root, map_path=root / "map.ply", query_every=params.query_every, query_offset=params.query_offset, name="synthetic_uav")
+    explicit = _get(cfg, "map", None)
+    if explicit:  # e.g. the world's gt_map.ply, or a map a user trained on its photos
+        from ..photo_world.map_source import explicit_map
+
+        map_path = explicit_map(explicit)
+    else:
+        map_path = root / "map.ply"
+    dataset = load_colmap_dataset_dir(root, map_path=map_path, query_every=params.query_every, query_offset=params.query_offset, name="synthetic_uav")
     meta = json.loads((root / META_FILE).read_text())
     for view in dataset.queries:
         info = meta["queries"].get(view.name)
