@@ -100,7 +100,9 @@ class ColmapDatasetConfig(DatasetConfig):
     map: Optional[str] = None  # overrides DIR/map.ply and DIR/point_cloud/iteration_*/point_cloud.ply
     images: str = "images"
     query_list: Optional[str] = None  # hloc query_list_with_intrinsics.txt: queries without poses
-    max_image_size: int = 0  # long side; 0 keeps the original size
+    # long side: larger photos are downscaled on load, K with them (hloc's resize_max). A CPU render costs
+    # per pixel: a 12 MP photo would take an hour per query. 0 keeps the original size
+    max_image_size: int = 1024
     # at load, render 3 database views at 64 px and warn (with the PSNR) when the map does not line
     # up with their photos: a map outside the model's frame (lsgsfw/data/map_check.py)
     map_check: bool = True
@@ -137,7 +139,7 @@ class TransformsJsonDatasetConfig(DatasetConfig):
     root: str = MISSING
     transforms: str = "transforms.json"  # relative to root; file_path entries are relative to its folder
     map: Optional[str] = None  # default: root/map.ply or root/point_cloud/iteration_*/point_cloud.ply
-    max_image_size: int = 0  # long side; 0 keeps the original size
+    max_image_size: int = 1024  # long side, as dataset=colmap's; 0 keeps the original size
     map_check: bool = True  # warn when the map does not line up with the frames' poses (as dataset=colmap)
 
 

@@ -35,6 +35,7 @@ from ..io.query_list import read_query_list
 from ..io.undistort import Undistorter, scale_colmap_camera
 from ..types import Camera, View
 from .dataset import Dataset, PointCloud, missing_map_message, require_files
+from .downscale_note import log_downscaled_sizes
 from .split import split_names
 
 _ITERATION = re.compile(r"^iteration_(\d+)$")
@@ -214,6 +215,7 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
         images=str(cfg.images),
         map_required=bool(getattr(cfg, "map_required", True)),
     )
+    log_downscaled_sizes(dataset, int(cfg.max_image_size))
     if getattr(cfg, "map_check", True) and dataset.map_path is not None:
         from .map_check import check_map_alignment
 

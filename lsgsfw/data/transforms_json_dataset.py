@@ -26,6 +26,7 @@ from ..io.transforms_json import read_transforms_json
 from ..types import View
 from .colmap_dataset import _map_path, find_map, required_root
 from .dataset import Dataset
+from .downscale_note import log_downscaled_sizes
 from .split import split_names
 
 
@@ -94,6 +95,7 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
         name=str(cfg.name),
         map_required=bool(getattr(cfg, "map_required", True)),
     )
+    log_downscaled_sizes(dataset, int(cfg.max_image_size))
     if getattr(cfg, "map_check", True) and dataset.map_path is not None:
         from .map_check import check_map_alignment
 

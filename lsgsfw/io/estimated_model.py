@@ -4,7 +4,7 @@
   COLMAP and pycolmap open. A query of the input model keeps its **image id and camera id**, and its
   camera is the input model's (a pose does not change when an image is undistorted or resized); a
   query from a query list gets a new image id and a PINHOLE camera (the camera it was localized
-  with) with new ids above the input model's. No 2D or 3D points.
+  with, at its image file's resolution) with new ids above the input model's. No 2D or 3D points.
 * ``hloc_results.txt``: ``name qw qx qy qz tx ty tz`` per line, the format hloc's localization
   writes and its evaluation reads.
 
@@ -93,7 +93,7 @@ def assign_ids(
             camera_id, next_camera_id = next_camera_id, next_camera_id + 1
             if view is None:
                 raise ValueError(f"query {name!r} of the results is not a view of the dataset: its camera is unknown")
-            cameras[camera_id] = pinhole_colmap_camera(camera_id, view.camera)
+            cameras[camera_id] = pinhole_colmap_camera(camera_id, file_camera(view))
         estimated.append(EstimatedPose(name, qvec, tvec, image_id, int(camera_id)))
     return estimated, cameras
 
@@ -102,6 +102,16 @@ def pinhole_colmap_camera(camera_id: int, camera: Camera) -> ColmapCamera:
     """A COLMAP PINHOLE camera (fx fy cx cy) of a pinhole :class:`Camera`."""
     params = np.array([camera.fx, camera.fy, camera.cx, camera.cy], dtype=np.float64)
     return ColmapCamera(camera_id, "PINHOLE", camera.width, camera.height, params)
+
+
+def file_camera(view: View) -> Camera:
+    """The pinhole camera of ``view`` at its image file's resolution: a query loaded downscaled
+    (``dataset.max_image_size``) is written with the camera of the photo the user has, not of the
+    smaller copy it was localized at."""
+    file_size = getattr(view.loader, "expected_size", None)
+    if getattr(view.loader, "output_size", None) is None or file_size is None:
+        return view.camera
+    return view.camera.resized(int(file_size[0]), int(file_size[1]))
 
 
 def write_estimated_model(
@@ -118,6 +128,6 @@ def write_estimated_model(
 
 
 __all__ = [
-    "ESTIMATED_MODEL_DIR", "EstimatedPose", "HLOC_RESULTS_FILE", "InputModel", "assign_ids", "final_poses", "pinhole_colmap_camera",
+    "ESTIMATED_MODEL_DIR", "EstimatedPose", "HLOC_RESULTS_FILE", "InputModel", "assign_ids", "file_camera", "final_poses", "pinhole_colmap_camera",
     "write_estimated_model",
 ]

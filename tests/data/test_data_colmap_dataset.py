@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 
 import numpy as np
@@ -176,6 +177,18 @@ def test_load_dataset_from_config(colmap_dir):
     cfg = OmegaConf.merge(OmegaConf.structured(ColmapDatasetConfig), {"root": str(colmap_dir), "max_image_size": 20})
     dataset = load_dataset(cfg)
     assert dataset.name == "colmap" and dataset.queries[0].camera.width == 20
+
+
+def test_photos_above_1024_pixels_load_downscaled_by_default(tmp_path, caplog):
+    root = make_colmap_dataset(tmp_path / "big", image_scale=30, write_map=False)  # 1200x900 photos
+    cfg = OmegaConf.merge(OmegaConf.structured(ColmapDatasetConfig), {"root": str(root), "map_required": False})
+    with caplog.at_level(logging.INFO, logger="lsgsfw"):
+        view = load_dataset(cfg).queries[0]
+    assert (view.camera.width, view.camera.height) == (1024, 768)
+    assert view.camera.fx == pytest.approx(35.0 * 1024 / 40)  # K at the loaded size
+    assert view.load_image().shape == (768, 1024, 3)
+    assert "1200x900 -> 1024x768" in caplog.text and "dataset.max_image_size=0" in caplog.text
+    assert load_dataset(OmegaConf.merge(cfg, {"max_image_size": 0})).queries[0].camera.width == 1200
 
 
 def test_load_dataset_relative_paths(colmap_dir, monkeypatch):

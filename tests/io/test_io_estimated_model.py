@@ -109,6 +109,22 @@ def test_queries_of_a_query_list_get_new_ids_above_the_model(scene, tmp_path):
         assert np.allclose(cameras[w.camera_id].params, [camera.fx, camera.fy, camera.cx, camera.cy])
 
 
+def test_a_downscaled_query_is_written_with_the_camera_of_its_file(scene, tmp_path):
+    """dataset.max_image_size loads a query smaller: its estimated camera is still the photo's."""
+    from lsgsfw.io.images import write_image
+
+    write_image(scene / "images" / "photo.png", torch.rand(HEIGHT, WIDTH, 3))
+    write_query_list(scene / "queries.txt", [("photo.png", replace(PINHOLE, camera_id=2))])
+    dataset = load_colmap_dataset_dir(scene, query_list=scene / "queries.txt", max_image_size=20)
+    view = dataset.view("photo.png")
+    assert (view.camera.width, view.camera.height) == (20, 15)  # localized at half size
+    written = write_estimated_model(tmp_path, [make_record("photo.png", {3: dataset.database[0].cam_from_world})],
+                                    dataset.queries, InputModel.read(dataset.metadata["model_dir"]))
+    camera = read_model(tmp_path / ESTIMATED_MODEL_DIR, with_points3D=False)[0][written[0].camera_id]
+    assert (camera.width, camera.height) == (WIDTH, HEIGHT)
+    assert np.allclose(camera.params, PINHOLE.params)
+
+
 def test_failed_queries_without_a_pose_are_left_out(scene, tmp_path):
     dataset = load_colmap_dataset_dir(scene)
     records = records_for(dataset.queries)

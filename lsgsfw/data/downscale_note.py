@@ -1,0 +1,22 @@
+"""One log line when a photo dataset is loaded below its files' resolution (``dataset.max_image_size``)."""
+
+from __future__ import annotations
+
+import logging
+
+from .dataset import Dataset
+
+log = logging.getLogger("lsgsfw")
+
+
+def log_downscaled_sizes(dataset: Dataset, max_image_size: int) -> list[str]:
+    """Log (info) each distinct ``file size -> loaded size`` of the dataset's views; returns the pairs logged."""
+    pairs = sorted({
+        f"{view.loader.expected_size[0]}x{view.loader.expected_size[1]} -> {view.camera.width}x{view.camera.height}"
+        for view in [*dataset.database, *dataset.queries]
+        if getattr(view.loader, "output_size", None) is not None and hasattr(view.loader, "expected_size")
+    })
+    if pairs:
+        log.info("dataset.max_image_size=%d: photos load downscaled (%s), K with them; dataset.max_image_size=0 keeps "
+                 "the files' size", max_image_size, ", ".join(pairs))
+    return pairs
