@@ -43,20 +43,25 @@ def _render(renderer: MockRenderer, camera, pose: torch.Tensor) -> torch.Tensor:
 
 
 class RetrieverContractSuite:
-    """Subclass with a ``retriever`` fixture (a fresh, unbuilt Retriever)."""
+    """Subclass with a ``retriever`` fixture (a fresh, unbuilt Retriever; returned, not torn down:
+    the suite builds one of them once per test class and keeps it for the tests that only retrieve)."""
 
     checks_accuracy = True
 
-    @pytest.fixture
-    def mock_renderer(self) -> MockRenderer:
+    # renderer, camera and database are not modified by any test: made once per class
+    @pytest.fixture(scope="class")
+    @classmethod
+    def mock_renderer(cls) -> MockRenderer:
         return MockRenderer()
 
-    @pytest.fixture
-    def camera(self):
+    @pytest.fixture(scope="class")
+    @classmethod
+    def camera(cls):
         return tiny_camera(96, 72, fov_deg=60.0)
 
-    @pytest.fixture
-    def database(self, mock_renderer, camera) -> list[View]:
+    @pytest.fixture(scope="class")
+    @classmethod
+    def database(cls, mock_renderer, camera) -> list[View]:
         views = []
         for i in range(GRID[0]):
             for j in range(GRID[1]):
@@ -64,10 +69,22 @@ class RetrieverContractSuite:
                 views.append(View(f"db_{i}_{j}.png", camera, pose, image=_render(mock_renderer, camera, pose)))
         return views
 
+    @pytest.fixture(scope="class")
+    @classmethod
+    def _built_once(cls) -> dict:
+        """Holds the retriever that ``built`` built for this test class."""
+        return {}
+
     @pytest.fixture
-    def built(self, retriever, database, mock_renderer, tmp_path) -> Retriever:
-        retriever.build(database, scene=ground_grid_scene(size=8), renderer=mock_renderer, cache_dir=tmp_path / "cache")
-        return retriever
+    def built(self, request, _built_once, database, mock_renderer, tmp_path_factory) -> Retriever:
+        """A ``retriever`` built on the database, once per test class (a build takes seconds): the
+        tests that take it only retrieve; the tests that build take ``retriever`` instead."""
+        if "retriever" not in _built_once:
+            retriever = request.getfixturevalue("retriever")
+            retriever.build(database, scene=ground_grid_scene(size=8), renderer=mock_renderer,
+                            cache_dir=tmp_path_factory.mktemp("retriever_cache"))
+            _built_once["retriever"] = retriever
+        return _built_once["retriever"]
 
     # ------------------------------------------------------------------ interface promises
     def test_is_a_retriever(self, retriever):
@@ -112,11 +129,12 @@ class RetrieverContractSuite:
         built.retrieve(query)
         assert torch.equal(query, before)
 
-    def test_rebuild_is_allowed(self, built, database, mock_renderer, camera, tmp_path):
+    def test_rebuild_is_allowed(self, retriever, database, mock_renderer, camera, tmp_path):
         query = _render(mock_renderer, camera, nadir_pose(HEIGHT, x=SPACING, y=SPACING))
-        first = [(h.view.name, h.source) for h in built.retrieve(query)]
-        built.build(database, scene=ground_grid_scene(size=8), renderer=mock_renderer, cache_dir=tmp_path / "cache")
-        assert [(h.view.name, h.source) for h in built.retrieve(query)] == first
+        retriever.build(database, scene=ground_grid_scene(size=8), renderer=mock_renderer, cache_dir=tmp_path / "cache")
+        first = [(h.view.name, h.source) for h in retriever.retrieve(query)]
+        retriever.build(database, scene=ground_grid_scene(size=8), renderer=mock_renderer, cache_dir=tmp_path / "cache")
+        assert [(h.view.name, h.source) for h in retriever.retrieve(query)] == first
 
     def test_lazily_loaded_database(self, retriever, database, mock_renderer, camera, tmp_path):
         lazy = [View(v.name, v.camera, v.cam_from_world, loader=(lambda image=v.image: image)) for v in database]
