@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -103,21 +101,15 @@ class TestLocalize:
 
 @pytest.mark.slow
 @pytest.mark.ci
-def test_same_pose_as_the_cli(tmp_path, monkeypatch):
-    """One query of the tiny benchmark, all three phases: the API gives the CLI's poses."""
-    # the run's cache (CI's LSGSFW_CACHE: the tiny benchmark is generated once for the e2e tests too)
-    monkeypatch.setenv("LSGSFW_CACHE", os.environ.get("LSGSFW_CACHE") or str(tmp_path / "cache"))
-    overrides = ["dataset.preset=tiny", "refiner.iterations=10"]
+def test_same_pose_as_the_cli(tiny_run, tiny_cache, monkeypatch):
+    """One query of the tiny benchmark, all three phases: the API gives the poses of the CLI's run
+    (``tiny_run``, tests/conftest.py: `lsgsfw localize dataset.preset=tiny`, shared with tests/e2e)."""
+    monkeypatch.setenv("LSGSFW_CACHE", str(tiny_cache))
     query = "frame_0003.jpg"
-    run_dir = tmp_path / "run"
-    command = [sys.executable, "-m", "lsgsfw.cli", "localize", "progress=false", *overrides, f"query.names=[{query}]",
-               f"hydra.run.dir={run_dir}"]
-    done = subprocess.run(command, capture_output=True, text=True, env=dict(os.environ), timeout=900)
-    assert done.returncode == 0, done.stderr[-3000:]
-    (record,) = load_records(run_dir / "results.jsonl")
+    record = {r["name"]: r for r in load_records(tiny_run / "results.jsonl")}[query]
     assert record["status"] == "ok", record["error"]
 
-    result = Localizer.from_config(overrides).localize(query)
+    result = Localizer.from_config(["dataset.preset=tiny"]).localize(query)
     assert set(result.phase_poses) == {1, 2, 3}
     for phase, pose in result.phase_poses.items():
         expected = pose_from_qvec_tvec(record["phases"][str(phase)]["qvec"], record["phases"][str(phase)]["tvec"]).double()
