@@ -58,9 +58,6 @@ class LaplacianRefinerConfig:
     # relative share of the iterations per level, coarse to fine (one weight per level; the finest
     # level takes the rounding remainder); empty: the even split
     level_split: list[float] = field(default_factory=lambda: [3.0, 4.0])
-    # the finest level also scores the refinement's initial pose and returns it when no iterate beats it
-    # (with one pyramid level the initial pose is the first iterate anyway)
-    score_initial_pose: bool = False
     early_stopping: bool = True
     patience: int = 30  # iterations without an improvement of at least min_delta (relative)
     # last: only the finest pyramid level stops early; all: a stalled coarse level hands over to the next

@@ -82,13 +82,6 @@ class Track:
     loss: float = math.inf
     pose: torch.Tensor | None = None  # [4, 4]
     iteration: int = -1
-    initial: tuple[float, torch.Tensor] | None = None  # (loss, [4, 4]) of the refinement's initial pose at this level
-
-    def best(self) -> tuple[float, torch.Tensor | None, int]:
-        """(loss, pose, iteration) of the best iterate, or of the initial pose when that scores lower (iteration 0)."""
-        if self.initial is not None and self.initial[0] < self.loss:
-            return self.initial[0], self.initial[1], 0
-        return self.loss, self.pose, self.iteration
 
 
 @dataclass
@@ -167,12 +160,7 @@ class LaplacianRefiner(Refiner):
             start = self._start_level(level, index, pose, scene, renderer, render_dtype, progress)
             if start is None:
                 break
-            finest = index == len(levels) - 1
-            track = Track()
-            if finest and index > 0 and self.cfg.score_initial_pose:
-                self._score_initial_pose(track, level, start, init, scene, renderer, render_dtype)
-            progress.tracks.append(track)
-            self._optimize_level(level, start, finest, track, pose, optimizer, scheduler, scene, renderer, render_dtype, progress)
+            self._optimize_level(level, start, index == len(levels) - 1, pose, optimizer, scheduler, scene, renderer, render_dtype, progress)
             if progress.broken:
                 break
         return self._result(init, init_cam_from_world.dtype, pose, progress, start_time)
@@ -243,20 +231,12 @@ class LaplacianRefiner(Refiner):
         residual = self._residual(rendered, start, weights)
         return (residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * weights).sum()
 
-    def _score_initial_pose(self, track: Track, level: Level, start: LevelStart, init: torch.Tensor, scene, renderer,
-                            render_dtype) -> None:
-        """Enter the refinement's initial pose ``[4, 4]`` into the finest level's ``track``, scored by that
-        level's loss: a pose the final objective ranks below the starting one is never returned."""
-        with torch.no_grad():
-            value = float(self._loss(renderer.render(scene, level.camera, init.to(render_dtype)).rgb, start))
-        if math.isfinite(value):
-            track.initial = (value, init.clone())
-        start.info["initial_pose_loss"] = value
-
-    def _optimize_level(self, level: Level, start: LevelStart, finest: bool, track: Track, pose: PoseParameters, optimizer,
-                        scheduler, scene, renderer, render_dtype, progress: Progress) -> None:
-        """Step 2 and 3: ``level.iterations`` Adam steps, the best pose tracked in ``track``, early stopping."""
+    def _optimize_level(self, level: Level, start: LevelStart, finest: bool, pose: PoseParameters, optimizer, scheduler,
+                        scene, renderer, render_dtype, progress: Progress) -> None:
+        """Step 2 and 3: ``level.iterations`` Adam steps, the best pose tracked, early stopping."""
         cfg = self.cfg
+        track = Track()
+        progress.tracks.append(track)
         stale = 0
         loop_start = time.perf_counter()
         for _ in range(level.iterations):
@@ -292,19 +272,19 @@ class LaplacianRefiner(Refiner):
 
     def _result(self, init: torch.Tensor, dtype: torch.dtype, pose: PoseParameters, progress: Progress, start_time: float) -> RefineResult:
         """The best pose of the finest level that has one (the initial pose when none has)."""
-        track = next((t for t in reversed(progress.tracks) if t.best()[1] is not None), None)
-        best_loss, best_pose, best_iteration = track.best() if track is not None else (math.inf, init, -1)
+        best = next((t for t in reversed(progress.tracks) if t.pose is not None), None)
+        best_pose = best.pose if best is not None else init
         history = torch.stack(progress.poses) if progress.poses else torch.empty(0, 4, 4, dtype=torch.float64)
         return RefineResult(
             cam_from_world=best_pose.to(dtype),
-            best_loss=best_loss,
+            best_loss=best.loss if best is not None else math.inf,
             pose_history=history,
             loss_history=torch.tensor(progress.losses, dtype=torch.float64),
             stop_reason=progress.stop_reason,
             diagnostics={
                 "stop_details": progress.stop_details,
                 "iterations_run": len(progress.losses),
-                "best_iteration": best_iteration,
+                "best_iteration": best.iteration if best is not None else -1,
                 "depth_scale": pose.depth_scale,
                 "levels": progress.levels,
                 "ms_per_iteration": 1000.0 * progress.loop_seconds / max(1, len(progress.losses)),

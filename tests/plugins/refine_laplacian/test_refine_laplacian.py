@@ -212,21 +212,3 @@ def test_trajectory_does_not_depend_on_the_world_frame(pivot):
     assert (original.pose_history[-1] - original.pose_history[0]).abs().max() > 1e-2  # the pose did move
     # float32 renders: the histories agree to ~1e-8; a world-side increment parts them by ~1e-2
     torch.testing.assert_close(moved.pose_history @ moved_from_world, original.pose_history, rtol=0.0, atol=1e-6)
-
-
-@pytest.mark.parametrize("score_initial_pose", [False, True])
-def test_score_initial_pose_returns_the_start_when_no_iterate_beats_it(score_initial_pose):
-    """Started at the true pose with a learning rate that throws every iterate off it: only the scored
-    initial pose brings the start back (iteration 0)."""
-    case = plane_refine_case(perturbation=(0.0,) * 6)
-    cfg = LaplacianRefinerConfig(iterations=12, pyramid_levels=2, lr=0.5, early_stopping=False, score_initial_pose=score_initial_pose)
-    result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.gt_cam_from_world, None, MockRenderer())
-    fine = result.diagnostics["levels"][-1]
-    returned_start = torch.allclose(result.cam_from_world, case.gt_cam_from_world)
-    assert returned_start == score_initial_pose
-    if score_initial_pose:
-        assert result.diagnostics["best_iteration"] == 0 and result.best_loss == fine["initial_pose_loss"]
-        coarse_iterations = result.diagnostics["levels"][0]["iterations"]
-        assert fine["initial_pose_loss"] < float(result.loss_history[coarse_iterations:].min())  # every fine iterate scored worse
-    else:
-        assert "initial_pose_loss" not in fine and rotation_error_deg(result.cam_from_world, case.gt_cam_from_world) > 0.01
