@@ -30,7 +30,9 @@ def _sweep_and_report(tmp_path: Path, name: str, overrides: list[str], expected_
 
 @pytest.mark.ci
 def test_joblib_sweep_gives_one_row_per_job(tmp_path):
-    stdout = _sweep_and_report(tmp_path, "sweep", ["query.limit=2", "experiment=phase1_only,phase12,no_mask",
+    # one query, 20 refinement steps: the jobs only have to give their rows
+    stdout = _sweep_and_report(tmp_path, "sweep", ["query.limit=1", "refiner.iterations=20",
+                                                   "experiment=phase1_only,phase12,no_mask",
                                                    "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"], expected_jobs=3)
     table_rows = [line for line in stdout.splitlines() if line.startswith("|") and "experiment=" in line]
     assert len(table_rows) == 3, stdout
