@@ -35,7 +35,7 @@ from ..io.query_list import read_query_list
 from ..io.undistort import Undistorter, scale_colmap_camera
 from ..types import Camera, View
 from .dataset import Dataset, PointCloud, missing_map_message, require_files
-from .downscale_note import log_downscaled_sizes
+from .max_image_size import checked_max_image_size, log_downscaled_sizes
 from .split import split_names
 
 _ITERATION = re.compile(r"^iteration_(\d+)$")
@@ -209,7 +209,7 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),
         query_offset=int(cfg.query_offset),
-        max_image_size=int(cfg.max_image_size),
+        max_image_size=checked_max_image_size(cfg.max_image_size),
         query_list=_absolute(cfg.query_list) if cfg.query_list else None,
         name=str(cfg.name),
         images=str(cfg.images),

@@ -26,7 +26,7 @@ from ..io.transforms_json import read_transforms_json
 from ..types import View
 from .colmap_dataset import _map_path, find_map, required_root
 from .dataset import Dataset
-from .downscale_note import log_downscaled_sizes
+from .max_image_size import checked_max_image_size, log_downscaled_sizes
 from .split import split_names
 
 
@@ -91,7 +91,7 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),
         query_offset=int(cfg.query_offset),
-        max_image_size=int(cfg.max_image_size),
+        max_image_size=checked_max_image_size(cfg.max_image_size),
         name=str(cfg.name),
         map_required=bool(getattr(cfg, "map_required", True)),
     )

@@ -189,6 +189,8 @@ def test_photos_above_1024_pixels_load_downscaled_by_default(tmp_path, caplog):
     assert view.load_image().shape == (768, 1024, 3)
     assert "1200x900 -> 1024x768" in caplog.text and "dataset.max_image_size=0" in caplog.text
     assert load_dataset(OmegaConf.merge(cfg, {"max_image_size": 0})).queries[0].camera.width == 1200
+    with pytest.raises(ValueError, match=r"dataset.max_image_size must be >= 0.*got -1"):
+        load_dataset(OmegaConf.merge(cfg, {"max_image_size": -1}))
 
 
 def test_load_dataset_relative_paths(colmap_dir, monkeypatch):

@@ -1,4 +1,4 @@
-"""One log line when a photo dataset is loaded below its files' resolution (``dataset.max_image_size``)."""
+"""``dataset.max_image_size`` of the photo datasets: the setting checked, and one log line when photos load downscaled."""
 
 from __future__ import annotations
 
@@ -7,6 +7,13 @@ import logging
 from .dataset import Dataset
 
 log = logging.getLogger("lsgsfw")
+
+
+def checked_max_image_size(value: int) -> int:
+    """``value`` as an int; ValueError for a negative one (a typo would otherwise keep the full size silently)."""
+    if int(value) < 0:
+        raise ValueError(f"dataset.max_image_size must be >= 0 (0 keeps the files' size), got {value}")
+    return int(value)
 
 
 def log_downscaled_sizes(dataset: Dataset, max_image_size: int) -> list[str]:
