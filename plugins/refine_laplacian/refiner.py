@@ -32,6 +32,7 @@ from lsgsfw.types import Camera, GaussianScene, RefineResult
 
 from .config import LaplacianRefinerConfig
 from .masks import MASKS, PixelMask, PixelWeights
+from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
 
@@ -168,11 +169,11 @@ class LaplacianRefiner(Refiner):
     def _optimizer(self, pose: PoseParameters):
         """Adam with the cosine schedule (paper Sec. IV-A); the schedule's period is ``scheduler_t_max``
         steps, or the iteration count."""
-        optimizer = torch.optim.Adam(pose.parameters(), lr=self.cfg.lr)
+        optimizer = PoseAdam(pose.parameters(), lr=self.cfg.lr)
         if not self.cfg.cosine_annealing:
             return optimizer, None
         t_max = self.cfg.scheduler_t_max or self.cfg.iterations
-        return optimizer, torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=t_max, eta_min=self.cfg.lr_min)
+        return optimizer, CosineSchedule(optimizer, t_max=t_max, eta_min=self.cfg.lr_min)
 
     def _levels(self, query: torch.Tensor, camera: Camera) -> list[Level]:
         """Coarse to fine; each coarser level halves the resolution; iterations by ``level_split`` (even
@@ -241,7 +242,7 @@ class LaplacianRefiner(Refiner):
         loop_start = time.perf_counter()
         for _ in range(level.iterations):
             iteration = len(progress.losses)
-            optimizer.zero_grad(set_to_none=True)
+            optimizer.zero_grad()
             current = pose.pose()
             loss = self._loss(renderer.render(scene, level.camera, current.to(render_dtype)).rgb, start)
             value = float(loss.detach())

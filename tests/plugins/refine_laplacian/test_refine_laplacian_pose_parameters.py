@@ -37,7 +37,7 @@ def test_scheduler_t_max_is_its_own_period():
     for t_max, expected in ((0, 20), (300, 300)):
         refiner = LaplacianRefiner(LaplacianRefinerConfig(iterations=20, scheduler_t_max=t_max))
         _, scheduler = refiner._optimizer(AbsoluteParameters(case.init_cam_from_world, refiner.cfg))
-        assert scheduler.T_max == expected
+        assert scheduler.t_max == expected
 
 
 def test_unknown_pose_parameters_are_rejected():
