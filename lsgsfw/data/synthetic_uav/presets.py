@@ -233,7 +233,7 @@ PRESETS.update(SURVEY_PRESETS)
 
 #: Seeds of the survey family. Defaults are chosen on the dev seeds; only the report seeds are
 #: published, and no setting may be tuned on them.
-DEV_SEEDS: tuple[int, ...] = (0, 3)  # 3 was added for the PnP keypoint setting (plugins/search_pnp/config.py)
+DEV_SEEDS: tuple[int, ...] = (0, 3, 4, 5)  # 3 was added for the PnP keypoint setting (plugins/search_pnp/config.py), 4 and 5 when the dev set was easier than the report set
 REPORT_SEEDS: tuple[int, ...] = (1, 2)
 
 
