@@ -51,6 +51,19 @@ def test_tiny_run_localizes_and_refinement_helps(tiny_run):
 
 
 @pytest.mark.ci
+def _complete_lines(results: Path) -> list[str]:
+    """The lines of ``results`` that hold a whole record (a kill can leave a partial last line)."""
+    lines = results.read_text().splitlines() if results.exists() else []
+    complete = []
+    for line in lines:
+        try:
+            json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        complete.append(line)
+    return complete
+
+
 def test_killed_run_resumes_to_the_same_results(tiny_run, tmp_path, tiny_cache):
     """Killed (SIGKILL) after its first query, then run again: the first two queries of the tiny run
     (query.limit does not change results: the uninterrupted tiny_run has all of them)."""
@@ -67,12 +80,15 @@ def test_killed_run_resumes_to_the_same_results(tiny_run, tmp_path, tiny_cache):
         time.sleep(0.2)
     process.send_signal(signal.SIGKILL)
     process.wait()
-    partial = len(results.read_text().splitlines()) if results.exists() else 0
+    before = _complete_lines(results)
     resumed = localize(args, tiny_cache, timeout=900)
     assert resumed.returncode == 0, resumed.stderr[-4000:]
     expected = dict(list(_records(tiny_run).items())[:num_queries])  # the tiny run's queries in their order
     got = _records(run_dir)
-    assert set(got) == set(expected) and partial < num_queries  # the resumed run had queries left to do
+    assert set(got) == set(expected) and len(before) < num_queries  # the resumed run had queries left to do
+    after = _complete_lines(results)
+    assert after[:len(before)] == before  # the queries done before the kill are kept as written ...
+    assert len(after) == num_queries  # ... and not localized again (results.jsonl is append-only)
     for name, record in expected.items():
         for phase, values in record["phases"].items():
             assert got[name]["phases"][phase]["qvec"] == pytest.approx(values["qvec"], abs=1e-6)
