@@ -50,7 +50,6 @@ def test_tiny_run_localizes_and_refinement_helps(tiny_run):
     assert phase3 < phase2
 
 
-@pytest.mark.ci
 def _complete_lines(results: Path) -> list[str]:
     """The lines of ``results`` that hold a whole record (a kill can leave a partial last line)."""
     lines = results.read_text().splitlines() if results.exists() else []
@@ -64,6 +63,7 @@ def _complete_lines(results: Path) -> list[str]:
     return complete
 
 
+@pytest.mark.ci
 def test_killed_run_resumes_to_the_same_results(tiny_run, tmp_path, tiny_cache):
     """Killed (SIGKILL) after its first query, then run again: the first two queries of the tiny run
     (query.limit does not change results: the uninterrupted tiny_run has all of them)."""
