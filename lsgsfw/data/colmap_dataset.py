@@ -204,18 +204,19 @@ def load_colmap_dataset(cfg: Any) -> Dataset:
     ``dataset.map_check`` a map that does not line up with the model is warned about
     (:mod:`lsgsfw.data.map_check`).
     """
+    max_image_size = checked_max_image_size(cfg.max_image_size)
     dataset = load_colmap_dataset_dir(
         root=required_root(cfg, "dataset=colmap needs the dataset folder"),
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),
         query_offset=int(cfg.query_offset),
-        max_image_size=checked_max_image_size(cfg.max_image_size),
+        max_image_size=max_image_size,
         query_list=_absolute(cfg.query_list) if cfg.query_list else None,
         name=str(cfg.name),
         images=str(cfg.images),
         map_required=bool(getattr(cfg, "map_required", True)),
     )
-    log_downscaled_sizes(dataset, int(cfg.max_image_size))
+    log_downscaled_sizes(dataset, max_image_size)
     if getattr(cfg, "map_check", True) and dataset.map_path is not None:
         from .map_check import check_map_alignment
 

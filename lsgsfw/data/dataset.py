@@ -81,6 +81,14 @@ class Dataset:
         raise KeyError(f"dataset {self.name!r} has no view named {name!r}")
 
 
+def explicit_map(value: str) -> Path:
+    """The map file a user gave as ``dataset.map`` (absolute); FileNotFoundError naming it when missing."""
+    path = Path(str(value)).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(f"dataset.map={value}: no such map file")
+    return path.resolve()
+
+
 def missing_map_message(root: Path) -> str:
     """The line that says where a dataset's map was looked for."""
     return (

@@ -85,17 +85,18 @@ def load_transforms_json_dataset(cfg: Any) -> Dataset:
     """``dataset=transforms_json``: :func:`load_transforms_json_dataset_dir` with the fields of
     ``TransformsJsonDatasetConfig``; relative paths are taken from the directory the command was
     started in."""
+    max_image_size = checked_max_image_size(cfg.max_image_size)
     dataset = load_transforms_json_dataset_dir(
         root=required_root(cfg, "dataset=transforms_json needs the capture folder"),
         transforms=str(cfg.transforms),
         map_path=_map_path(cfg.map),
         query_every=int(cfg.query_every),
         query_offset=int(cfg.query_offset),
-        max_image_size=checked_max_image_size(cfg.max_image_size),
+        max_image_size=max_image_size,
         name=str(cfg.name),
         map_required=bool(getattr(cfg, "map_required", True)),
     )
-    log_downscaled_sizes(dataset, int(cfg.max_image_size))
+    log_downscaled_sizes(dataset, max_image_size)
     if getattr(cfg, "map_check", True) and dataset.map_path is not None:
         from .map_check import check_map_alignment
 

@@ -22,6 +22,8 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
+from ..dataset import explicit_map
+
 log = logging.getLogger("lsgsfw.data.photo_world")
 
 FIT_RENDERER = "torch"  # the renderer the cached maps are fitted with (default options)
@@ -95,14 +97,6 @@ def fit_map(root: Path, iterations: int | None, fit: Callable[[Any], dict] | Non
         if not (final / "map.ply").is_file():  # not a concurrent fit that finished first
             raise
     return final / "map.ply"
-
-
-def explicit_map(value: str) -> Path:
-    """The map file a user gave as ``dataset.map`` (absolute); FileNotFoundError naming it when missing."""
-    path = Path(str(value)).expanduser()
-    if not path.is_file():
-        raise FileNotFoundError(f"dataset.map={value}: no such map file")
-    return path.resolve()
 
 
 def resolve_map(root: Path, explicit: str | None, iterations: int | None, required: bool, fit: Callable[[Any], dict] | None = None) -> Path | None:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..colmap_dataset import load_colmap_dataset_dir
-from ..dataset import Dataset
+from ..dataset import Dataset, explicit_map
 from .generate import META_FILE, generate_synthetic_uav
 from .presets import GENERATOR_VERSION, SyntheticUAVParams, preset_params
 
@@ -137,13 +137,8 @@ def load_synthetic_uav(cfg: Any, renderer: Any = None) -> Dataset:
         return load_photo_world(cfg)
     preset, params = params_from_config(cfg)
     root = ensure_generated(resolve_cache_dir(cfg), preset, params, renderer=renderer)
-    explicit = _get(cfg, "map", None)
-    if explicit:  # e.g. the world's gt_map.ply, or a map a user trained on its photos
-        from ..photo_world.map_source import explicit_map
-
-        map_path = explicit_map(explicit)
-    else:
-        map_path = root / "map.ply"
+    explicit = _get(cfg, "map", None)  # e.g. the world's gt_map.ply, or a map a user trained on its photos
+    map_path = explicit_map(explicit) if explicit else root / "map.ply"
     dataset = load_colmap_dataset_dir(root, map_path=map_path, query_every=params.query_every, query_offset=params.query_offset, name="synthetic_uav")
     meta = json.loads((root / META_FILE).read_text())
     for view in dataset.queries:
