@@ -31,6 +31,7 @@ from lsgsfw.data import load_dataset
 from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.io.ply import read_ply
 from lsgsfw.plugin import get_plugin_system
+from lsgsfw.reference_views import nearest_database_views
 from lsgsfw.runtime import configure_process
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -56,6 +57,10 @@ def main(argv: list[str]) -> int:
                         help="refine against this map (a PLY, e.g. the dataset's gt_map.ply) instead of the dataset's map")
     parser.add_argument("--start", choices=("phase2", "truth"), default="phase2",
                         help="refine from the recorded Phase-2 poses, or from the true poses (where the objective's minimum lies)")
+    parser.add_argument("--refine-photos", type=int, default=None,
+                        help="hand the refiner this many database photos nearest to the start pose (pipeline.refine_photos; "
+                             "default: the run's setting)")
+    parser.add_argument("--per-query", action="store_true", help="print every query's errors per variant")
     args = parser.parse_args(argv)
     variants = args.variant if args.variant is not None else [""]
     cfg = OmegaConf.load(args.run_dir / "run_config.yaml")
@@ -64,6 +69,7 @@ def main(argv: list[str]) -> int:
     print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} threads), load {load}")
     print("command: python benchmarks/bench_phase3_from_run.py " + " ".join(f"'{a}'" if (" " in a or not a) else a for a in argv))
 
+    refine_photos = args.refine_photos if args.refine_photos is not None else cfg.pipeline.get("refine_photos", 0)
     dataset = load_dataset(cfg.dataset)
     scene = dataset.load_scene() if args.map is None else read_ply(args.map)
     registry = get_plugin_system().registry
@@ -76,7 +82,8 @@ def main(argv: list[str]) -> int:
     if args.start == "truth":  # a refiner that leaves the true pose shows a biased objective, not a search problem
         starts = {name: views[name].cam_from_world.clone() for name in starts}
     thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
-    print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}; refined from the {'true' if args.start == 'truth' else 'Phase-2'} poses")
+    print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}; refined from the {'true' if args.start == 'truth' else 'Phase-2'} poses"
+          + (f", {refine_photos} database photos each" if refine_photos else ""))
 
     arms = []  # (label, refiner, renderer): every variant with every renderer
     for variant in variants:
@@ -89,15 +96,19 @@ def main(argv: list[str]) -> int:
     for name, start in starts.items():  # queries outermost: the arms of one query run back to back
         view = views[name]
         image = view.load_image()
+        references = nearest_database_views(dataset.database, start, refine_photos)
+        extra = {"references": references} if references else {}
         for label, refiner, renderer in arms:
             t0 = time.perf_counter()
-            result = refiner.refine(image, view.camera, start, scene, renderer)
+            result = refiner.refine(image, view.camera, start, scene, renderer, **extra)
             seconds = time.perf_counter() - t0
             pose = result.cam_from_world.double()
             rows[label].append({
                 "rot": float(rotation_error_deg(pose, view.cam_from_world)), "ctr": float(center_error(pose, view.cam_from_world)),
                 "its": int(result.pose_history.shape[0]), "s": seconds, "challenging": bool(view.metadata.get("challenging", False)),
             })
+            if args.per_query:
+                print(f"  {name} [{label}] {rows[label][-1]['rot']:.4f} deg {rows[label][-1]['ctr']:.4f} | {seconds:.1f} s", flush=True)
     for label, arm_rows in rows.items():
         print(f"\nvariant [{label}]")
         for subset, chosen in (("all", arm_rows), ("challenging", [r for r in arm_rows if r["challenging"]])):

@@ -92,7 +92,7 @@ class Localizer:
         self.dataset = dataset
         self.scene = scene
         self.stages = stages
-        self._engine: QueryLocalizer = make_localizer(cfg, stages, scene)
+        self._engine: QueryLocalizer = make_localizer(cfg, stages, scene, dataset.database)
         self._views_by_path = {_resolved(view.loader.path): view for view in self._dataset_views() if _file_of(view)}
 
     @classmethod

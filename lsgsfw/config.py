@@ -64,6 +64,12 @@ class PipelineConfig:
     # query): 3 of 10 queries had no result from the renders; the retry localized all 3 (0.22-0.60 deg,
     # 0.16-0.40 m after Phase 3).
     retry_search_with_photo: bool = True
+    # Database photos nearest to the Phase-2 pose (centre distance, optical axes within 20 deg) handed
+    # to the refiner, which compares the query with them warped through the map's depth (refiner=
+    # laplacian: refiner.reference_weight). 0: the paper's render-only Phase 3. Off: on dev seeds it
+    # helped survey_fields_high and cost on survey_hills and survey_city_low (README, "Options
+    # measured and kept off").
+    refine_photos: int = 0
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
 

@@ -16,7 +16,8 @@ import torch
 
 from .geometry.projection import backproject_pixel
 from .interfaces import Refiner, RelPose, Renderer, Retriever, Searcher
-from .types import Camera, GaussianScene, RefineResult, RetrievalHit, SearchProblem, SearchResult
+from .reference_views import nearest_database_views
+from .types import Camera, GaussianScene, RefineResult, RetrievalHit, SearchProblem, SearchResult, View
 from .verification import pose_confidence
 
 
@@ -62,6 +63,8 @@ class Localizer:
     min_confidence: float = 0.3  # below this the query is flagged as a (self-declared) failure
     accept_search_confidence: float = math.inf  # a search result this confident ends the candidate loop
     retry_search_with_photo: bool = False  # no result from the renders: search again with the database photos
+    database: list[View] = field(default_factory=list)  # the real database views, for refine_photos
+    refine_photos: int = 0  # database photos nearest to the Phase-2 pose handed to the refiner
 
     def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
         """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
@@ -257,13 +260,28 @@ class Localizer:
             return None
 
     # Phase 3 -------------------------------------------------------------------------------
+    def _reference_views(self, init_cam_from_world: torch.Tensor, device: torch.device, outcome: QueryOutcome) -> list[View]:
+        """The ``refine_photos`` database views nearest to the Phase-2 pose, photos loaded on
+        ``device``; one that cannot be read is left out and named in the diagnostics."""
+        views = []
+        for view in nearest_database_views(self.database, init_cam_from_world, self.refine_photos):
+            try:
+                views.append(replace(view, image=view.load_image().to(device), loader=None))
+            except (OSError, ValueError) as error:
+                outcome.diagnostics.setdefault("refine_photos_skipped", []).append(f"{view.name}: {type(error).__name__}: {error}")
+        return views
+
     def _refine(self, query, camera, init_cam_from_world, outcome) -> RefineResult:
         assert self.stages.refiner is not None
         t0 = time.perf_counter()
-        result = self.stages.refiner.refine(query, camera, init_cam_from_world, self.scene, self.stages.renderer)
+        references = self._reference_views(init_cam_from_world, query.device, outcome)
+        # only passed when there are some, so a refiner written before the argument existed still runs
+        extra = {"references": references} if references else {}
+        result = self.stages.refiner.refine(query, camera, init_cam_from_world, self.scene, self.stages.renderer, **extra)
         outcome.timings["refine"] = time.perf_counter() - t0
         outcome.diagnostics["refine"] = {"stop_reason": result.stop_reason, "iterations": int(result.pose_history.shape[0]),
-                                         "best_loss": float(result.best_loss), **_serialisable_diagnostics(result.diagnostics)}
+                                         "best_loss": float(result.best_loss), "references": [view.name for view in references],
+                                         **_serialisable_diagnostics(result.diagnostics)}
         return result
 
 

@@ -204,13 +204,15 @@ def start_process(cfg: DictConfig) -> None:
     configure_process(cfg.pipeline.num_threads, cfg.pipeline.allocator)
 
 
-def make_localizer(cfg: DictConfig, stages: Stages, scene) -> Localizer:
-    """The per-query localizer with the ``pipeline`` settings of ``cfg``."""
+def make_localizer(cfg: DictConfig, stages: Stages, scene, database: list | None = None) -> Localizer:
+    """The per-query localizer with the ``pipeline`` settings of ``cfg``; ``database`` (views with
+    poses) is where ``pipeline.refine_photos`` takes its photos from."""
     pipeline = cfg.pipeline
     return Localizer(stages, scene, phases=pipeline.phases, relpose_min_confidence=pipeline.relpose_min_confidence,
                      min_confidence=pipeline.min_confidence, accept_search_confidence=pipeline.accept_search_confidence,
                      anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius,
-                     retry_search_with_photo=pipeline.retry_search_with_photo)
+                     retry_search_with_photo=pipeline.retry_search_with_photo, database=list(database or []),
+                     refine_photos=pipeline.refine_photos)
 
 
 def run_localization(cfg: DictConfig) -> dict[str, Any]:
@@ -243,7 +245,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     if todo:
         stages.retriever.build(dataset.database, scene=scene, renderer=stages.renderer, cache_dir=Path(cfg.cache_dir) / "retrieval")
     setup["retrieval_build"] = time.perf_counter() - t1
-    localizer = make_localizer(cfg, stages, scene)
+    localizer = make_localizer(cfg, stages, scene, dataset.database)
 
     final_errors: list[float] = []
     bar = _progress(todo, cfg.progress, len(todo))

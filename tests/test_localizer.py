@@ -183,3 +183,49 @@ def test_no_result_from_the_renders_retries_with_the_database_photos(setting):
     plain = Stages(renderer, retriever, _component("relpose", "opencv"), Recording(OmegaConf.structured(get_registry().get("searcher", "pnp").schema)), None)
     succeeded = Localizer(stages=plain, scene=ground_grid_scene(), phases=2, retry_search_with_photo=True).localize(query, camera, QueryOutcome())
     assert seen and all(image is None for image in seen) and "search_retry" not in succeeded.diagnostics
+
+
+class RecordingRefiner:
+    """A test double for the Refiner: returns the initial pose and records the photos it was handed."""
+
+    def __init__(self) -> None:
+        self.references = None
+
+    def refine(self, query, camera, init_cam_from_world, scene, renderer, references=()):
+        from lsgsfw.types import RefineResult
+
+        self.references = list(references)
+        return RefineResult(init_cam_from_world, 0.0, init_cam_from_world[None], torch.zeros(1, dtype=torch.float64), "max_iterations")
+
+
+def test_refine_photos_hands_the_nearest_database_photos_to_the_refiner(setting):
+    renderer, camera, database, retriever = setting
+    refiner = RecordingRefiner()
+    stages = Stages(renderer=renderer, retriever=retriever, relpose=_component("relpose", "opencv"),
+                    searcher=_component("searcher", "photometric"), refiner=refiner)
+    broken = View("db_unreadable", camera, _pose(1.5, 1.5, height=4.1), loader=lambda: (_ for _ in ()).throw(OSError("no such file")))
+    localizer = Localizer(stages, ground_grid_scene(), database=[broken, *database], refine_photos=3)
+    gt = _pose(1.6, 1.4, height=3.8)
+    outcome = localizer.localize(renderer.render(None, camera, gt).rgb.float(), camera, QueryOutcome())
+    names = [view.name for view in refiner.references]
+    start_center = -outcome.poses[2][:3, :3].T @ outcome.poses[2][:3, 3]
+    distances = sorted((float((-v.cam_from_world[:3, :3].T @ v.cam_from_world[:3, 3] - start_center).norm()), v.name) for v in [broken, *database])
+    nearest = [name for _, name in distances[:3]]
+    assert "db_unreadable" in nearest  # the case meant: an unreadable photo among the nearest
+    # the three nearest to the Phase-2 pose, the unreadable one left out and named
+    assert names == [name for name in nearest if name != "db_unreadable"] and len(names) == 2
+    assert all(view.image is not None for view in refiner.references)
+    assert outcome.diagnostics["refine"]["references"] == names
+    assert any("db_unreadable" in line and "no such file" in line for line in outcome.diagnostics["refine_photos_skipped"])
+
+
+def test_nearest_database_views_skip_views_that_look_elsewhere():
+    from lsgsfw.reference_views import nearest_database_views
+
+    camera = tiny_camera(32, 24)
+    query = _pose(0.0, 0.0)
+    near_but_sideways = View("sideways", camera, look_at(torch.tensor([0.1, 0.0, 4.0]), torch.tensor([10.0, 0.0, 3.0])))
+    farther = View("farther", camera, _pose(1.0, 0.0))
+    rendered = View("rendered", camera, _pose(0.05, 0.0), source="rendered")
+    assert [v.name for v in nearest_database_views([near_but_sideways, farther, rendered], query, 2)] == ["farther"]
+    assert nearest_database_views([farther], query, 0) == []

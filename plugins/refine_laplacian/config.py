@@ -54,6 +54,10 @@ class LaplacianRefinerConfig:
     standardize_window: int = 0
     residual_loss: str = "l1"
     residual_scale: float = 3.0
+    # weight of the term against the database photos the pipeline hands over (pipeline.refine_photos
+    # nearest to the Phase-2 pose), each warped into the query through the map's depth
+    # (reference_photos.py); 0 ignores them
+    reference_weight: float = 1.0
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; the mask is chosen anew per level
     # relative share of the iterations per level, coarse to fine (one weight per level; the finest
     # level takes the rounding remainder); empty: the even split

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -28,12 +28,13 @@ import torch.nn.functional as F
 from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.interfaces import Refiner, Renderer
 from lsgsfw.plugin.schema import to_schema
-from lsgsfw.types import Camera, GaussianScene, RefineResult
+from lsgsfw.types import Camera, GaussianScene, RefineResult, RenderOutput, View
 
 from .config import LaplacianRefinerConfig
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
+from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
 
 
@@ -73,6 +74,7 @@ class LevelStart:
     weights: PixelWeights
     query: torch.Tensor  # [h, w, 3], standardised when the mask says so
     info: dict[str, Any]
+    raw_query: torch.Tensor | None = None  # [h, w, 3] as loaded (the reference term standardises per overlap)
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
 
 
@@ -122,6 +124,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.residual_loss must be one of {', '.join(RESIDUAL_LOSSES)}, got {self.cfg.residual_loss!r}")
         if self.cfg.standardize_window < 0 or (self.cfg.standardize_window > 0 and self.cfg.standardize_window % 2 == 0):
             raise ValueError(f"refiner.standardize_window must be 0 (whole mask) or an odd size, got {self.cfg.standardize_window}")
+        if not self.cfg.reference_weight >= 0:
+            raise ValueError(f"refiner.reference_weight must be >= 0, got {self.cfg.reference_weight}")
         if not self.cfg.residual_scale > 0:
             raise ValueError(f"refiner.residual_scale must be > 0, got {self.cfg.residual_scale}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
@@ -143,10 +147,13 @@ class LaplacianRefiner(Refiner):
         init_cam_from_world: torch.Tensor,
         scene: GaussianScene,
         renderer: Renderer,
+        references: Sequence[View] = (),
     ) -> RefineResult:
         """Refine ``init_cam_from_world`` ``[4, 4]`` for ``query`` ``[H, W, 3]``.
 
-        ``pose_history[i]`` is the pose rendered at iteration i (``[0]`` the initial pose) and
+        ``references``: database photos with poses near the query; with ``refiner.reference_weight``
+        > 0 the loss adds the query against each of them warped through the map's depth
+        (:mod:`.reference_photos`). ``pose_history[i]`` is the pose rendered at iteration i (``[0]`` the initial pose) and
         ``loss_history[i]`` its loss at that iteration's resolution. The returned pose is the
         best-loss pose of the finest pyramid level reached.
         """
@@ -157,11 +164,13 @@ class LaplacianRefiner(Refiner):
         optimizer, scheduler = self._optimizer(pose)
         progress = Progress()
         levels = self._levels(query.detach(), camera)
+        photos = ReferencePhotos(list(references)) if references and self.cfg.reference_weight > 0 else None
         for index, level in enumerate(levels):
             start = self._start_level(level, index, pose, scene, renderer, render_dtype, progress)
             if start is None:
                 break
-            self._optimize_level(level, start, index == len(levels) - 1, pose, optimizer, scheduler, scene, renderer, render_dtype, progress)
+            self._optimize_level(level, start, index == len(levels) - 1, pose, optimizer, scheduler, scene, renderer, render_dtype,
+                                 progress, photos)
             if progress.broken:
                 break
         return self._result(init, init_cam_from_world.dtype, pose, progress, start_time)
@@ -204,7 +213,7 @@ class LaplacianRefiner(Refiner):
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
-        start = LevelStart(weights, self._standardize(query, weights.weights), info)
+        start = LevelStart(weights, self._standardize(query, weights.weights), info, raw_query=query)
         if self.cfg.residual_loss != "l1":
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
@@ -232,8 +241,31 @@ class LaplacianRefiner(Refiner):
         residual = self._residual(rendered, start, weights)
         return (residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * weights).sum()
 
+    def _reference_loss(self, render: RenderOutput, cam_from_world: torch.Tensor, camera: Camera, start: LevelStart,
+                        photos: ReferencePhotos) -> torch.Tensor | None:
+        """``refiner.reference_weight`` x the mean over the reference photos of the weighted mean
+        residual between the query and the photo warped through the rendered depth (detached: the
+        map gives geometry, the photo colour), each over the mask's pixels it covers; None when no
+        photo covers ``MIN_OVERLAP`` of them."""
+        rays, references = photos.at(camera, render.rgb.dtype)
+        weights = start.weights.at(render.rgb)
+        depth = render.depth.detach()
+        terms = []
+        for reference in references:
+            warped, inside = warp_reference(reference, rays, depth, cam_from_world)
+            overlap = weights * inside
+            total = float(overlap.sum())
+            if total < MIN_OVERLAP * float(weights.sum()):
+                continue
+            overlap = overlap / total
+            residual = (self._standardize(warped, overlap) - self._standardize(start.raw_query, overlap)).abs().mean(-1)
+            terms.append((residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * overlap).sum())
+        if not terms:
+            return None
+        return self.cfg.reference_weight * torch.stack(terms).mean()
+
     def _optimize_level(self, level: Level, start: LevelStart, finest: bool, pose: PoseParameters, optimizer, scheduler,
-                        scene, renderer, render_dtype, progress: Progress) -> None:
+                        scene, renderer, render_dtype, progress: Progress, photos: ReferencePhotos | None = None) -> None:
         """Step 2 and 3: ``level.iterations`` Adam steps, the best pose tracked, early stopping."""
         cfg = self.cfg
         track = Track()
@@ -244,7 +276,11 @@ class LaplacianRefiner(Refiner):
             iteration = len(progress.losses)
             optimizer.zero_grad()
             current = pose.pose()
-            loss = self._loss(renderer.render(scene, level.camera, current.to(render_dtype)).rgb, start)
+            render = renderer.render(scene, level.camera, current.to(render_dtype))
+            loss = self._loss(render.rgb, start)
+            if photos is not None:
+                reference_loss = self._reference_loss(render, current, level.camera, start, photos)
+                loss = loss if reference_loss is None else loss + reference_loss
             value = float(loss.detach())
             if not math.isfinite(value):
                 progress.stop("non_finite_loss", f"loss {value} at iteration {iteration}")

@@ -1,0 +1,97 @@
+"""Database photos warped into the query through the map's depth: a Phase-3 term in real colours.
+
+The render-vs-query loss inherits the map's colour and blur errors. Where the ground is nearly
+planar and the lens narrow, those errors can move the loss's minimum along the tilt / lateral-shift
+valley (issue 18's fields scene: the Phase-3 pose often scores lower than the truth). The database
+photos have the scene's true colours; the map supplies only geometry: each query pixel is lifted
+with the depth rendered at the current pose, moved into a database camera and the photo is sampled
+there (the residual of direct image alignment). A wrong pose moves the sample points and raises
+the residual, whatever the map's colours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from lsgsfw.imaging import scale_image_and_camera
+from lsgsfw.types import Camera, View
+
+# a reference whose warp covers less of the loss's pixels than this is left out at that pose
+MIN_OVERLAP = 0.05
+
+
+@dataclass
+class ReferencePhoto:
+    """A database photo at one pyramid level's resolution."""
+
+    name: str
+    image: torch.Tensor  # [h, w, 3]
+    camera: Camera
+    cam_from_world: torch.Tensor  # [4, 4] float64
+
+
+def pixel_rays(camera: Camera, dtype: torch.dtype = torch.float64) -> torch.Tensor:
+    """``[h, w, 3]`` rays ``(x, y, 1)`` in camera axes through the pixel centres (+0.5)."""
+    ys = torch.arange(camera.height, dtype=dtype) + 0.5
+    xs = torch.arange(camera.width, dtype=dtype) + 0.5
+    y, x = torch.meshgrid(ys, xs, indexing="ij")
+    return torch.stack([(x - camera.cx) / camera.fx, (y - camera.cy) / camera.fy, torch.ones_like(x)], -1)
+
+
+def warp_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor,
+                   cam_from_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The reference photo sampled at the query pixels' 3D points.
+
+    Args:
+        rays: ``[h, w, 3]`` query pixel rays (:func:`pixel_rays` of the query camera).
+        depth: ``[h, w]`` z-depth of each query pixel (the map's expected depth).
+        cam_from_world: ``[4, 4]`` query pose; the warp is differentiable in it.
+
+    Returns:
+        ``[h, w, 3]`` warped colours and ``[h, w]`` bool: in front of the reference camera and inside
+        its image (bilinear samples stay one pixel inside the border).
+    """
+    points_cam = rays * depth.to(rays.dtype)[..., None]
+    rotation, translation = cam_from_world[:3, :3], cam_from_world[:3, 3]
+    points_world = (points_cam - translation) @ rotation  # R^T (p - t), row vectors
+    ref_rotation, ref_translation = reference.cam_from_world[:3, :3], reference.cam_from_world[:3, 3]
+    points_ref = points_world @ ref_rotation.T + ref_translation
+    z = points_ref[..., 2]
+    safe_z = torch.where(z > 1e-6, z, torch.ones_like(z))
+    cam = reference.camera
+    u = cam.fx * points_ref[..., 0] / safe_z + cam.cx
+    v = cam.fy * points_ref[..., 1] / safe_z + cam.cy
+    inside = (z > 1e-6) & (u >= 1.0) & (u <= cam.width - 1.0) & (v >= 1.0) & (v <= cam.height - 1.0)
+    # grid_sample's align_corners=False puts pixel centres at +0.5, as ours
+    grid = torch.stack([2.0 * u / cam.width - 1.0, 2.0 * v / cam.height - 1.0], -1)
+    image = reference.image.permute(2, 0, 1)[None]  # [1, 3, h, w]
+    sampled = F.grid_sample(image, grid[None].to(image.dtype), mode="bilinear", padding_mode="border", align_corners=False)
+    return sampled[0].permute(1, 2, 0), inside
+
+
+class ReferencePhotos:
+    """The database photos handed to one refinement, scaled once per pyramid level."""
+
+    def __init__(self, views: list[View]) -> None:
+        self.views = list(views)
+        self._images = {view.name: view.load_image() for view in self.views}
+        self._levels: dict[tuple[int, int], tuple[torch.Tensor, list[ReferencePhoto]]] = {}
+
+    def __len__(self) -> int:
+        return len(self.views)
+
+    def at(self, camera: Camera, dtype: torch.dtype) -> tuple[torch.Tensor, list[ReferencePhoto]]:
+        """Query rays ``[h, w, 3]`` and the photos for the query level ``camera``: each photo scaled
+        to that level's width (never up), so a coarse level samples coarse photos."""
+        key = (camera.width, camera.height)
+        if key not in self._levels:
+            photos = []
+            for view in self.views:
+                factor = min(1.0, camera.width / max(1, view.camera.width))
+                image, scaled = scale_image_and_camera(self._images[view.name], view.camera, factor)
+                photos.append(ReferencePhoto(view.name, image.to(dtype), scaled, view.cam_from_world.to(torch.float64)))
+            self._levels[key] = (pixel_rays(camera), photos)
+        return self._levels[key]

@@ -1,0 +1,92 @@
+"""The Phase-3 term against database photos warped through the map's depth (reference_photos.py)."""
+
+import torch
+
+from lsgsfw.geometry import center_error, look_at
+from lsgsfw.testing import MockRenderer
+from lsgsfw.testing.contracts.refiner import plane_refine_case, tiny_camera
+from lsgsfw.types import View
+from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
+from lsgsfw_plugins.refine_laplacian.reference_photos import ReferencePhoto, pixel_rays, warp_reference
+from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner
+
+
+class ColourShiftedMap(MockRenderer):
+    """A test double for a map whose geometry is right and whose colours are not: the plane's
+    texture is drawn ``shift`` units to the side, the depth is the true one. A render-only loss is
+    then lowest at a pose moved by the shift."""
+
+    def __init__(self, shift: float) -> None:
+        super().__init__()
+        self.shift = shift
+
+    def render(self, scene, camera, cam_from_world, background=None):
+        true = super().render(scene, camera, cam_from_world, background)
+        moved = cam_from_world.clone()
+        moved[..., :3, 3] = moved[..., :3, 3] + moved[..., :3, 0] * self.shift  # world x-translation of the camera
+        shifted = super().render(scene, camera, moved, background)
+        true.rgb = shifted.rgb
+        return true
+
+
+def _view(name, camera, cam_from_world, renderer=MockRenderer()):
+    return View(name, camera, cam_from_world, image=renderer.render(None, camera, cam_from_world).rgb.float())
+
+
+def test_pixel_rays_go_through_the_pixel_centres():
+    camera = tiny_camera(8, 6)
+    rays = pixel_rays(camera)
+    assert rays.shape == (6, 8, 3)
+    assert torch.allclose(rays[0, 0], torch.tensor([(0.5 - camera.cx) / camera.fx, (0.5 - camera.cy) / camera.fy, 1.0], dtype=torch.float64))
+
+
+def test_a_warped_photo_reproduces_the_view_it_is_warped_into():
+    camera = tiny_camera(64, 48)
+    renderer = MockRenderer()
+    query_pose = look_at(torch.tensor([0.3, -1.6, 2.6]), torch.tensor([0.2, 0.4, 0.0]))
+    reference_pose = look_at(torch.tensor([0.6, -1.3, 2.5]), torch.tensor([0.3, 0.5, 0.0]))
+    query = renderer.render(None, camera, query_pose)
+    reference = ReferencePhoto("ref", renderer.render(None, camera, reference_pose).rgb, camera, reference_pose)
+    warped, inside = warp_reference(reference, pixel_rays(camera), query.depth, query_pose)
+    assert inside.float().mean() > 0.5 and not inside.all()  # the views overlap in part
+    error = (warped - query.rgb).abs()[inside]
+    assert float(error.mean()) < 0.01, float(error.mean())
+
+
+def test_the_warp_is_differentiable_in_the_query_pose():
+    camera = tiny_camera(32, 24)
+    renderer = MockRenderer()
+    query_pose = look_at(torch.tensor([0.3, -1.6, 2.6]), torch.tensor([0.2, 0.4, 0.0]))
+    reference = ReferencePhoto("ref", renderer.render(None, camera, query_pose).rgb, camera, query_pose)
+    pose = query_pose.clone().requires_grad_(True)
+    warped, inside = warp_reference(reference, pixel_rays(camera), renderer.render(None, camera, query_pose).depth, pose)
+    warped[inside].sum().backward()
+    assert pose.grad is not None and torch.isfinite(pose.grad).all() and pose.grad.abs().sum() > 0
+
+
+def test_photos_correct_a_map_whose_colours_are_off():
+    case = plane_refine_case()
+    camera, gt = case.camera, case.gt_cam_from_world
+    shifted_map = ColourShiftedMap(shift=0.15)
+    references = [_view("left", camera, look_at(torch.tensor([0.0, -1.6, 2.6]), torch.tensor([0.1, 0.4, 0.0]))),
+                  _view("right", camera, look_at(torch.tensor([0.6, -1.5, 2.6]), torch.tensor([0.3, 0.4, 0.0])))]
+    config = dict(iterations=120, pyramid_levels=1, level_split=[], early_stopping=False)
+    render_only = LaplacianRefiner(LaplacianRefinerConfig(**config)).refine(case.query, camera, case.init_cam_from_world, None, shifted_map)
+    with_photos = LaplacianRefiner(LaplacianRefinerConfig(reference_weight=5.0, **config)).refine(
+        case.query, camera, case.init_cam_from_world, None, shifted_map, references=references)
+    ignored = LaplacianRefiner(LaplacianRefinerConfig(reference_weight=0.0, **config)).refine(
+        case.query, camera, case.init_cam_from_world, None, shifted_map, references=references)
+    render_only_error = float(center_error(render_only.cam_from_world, gt))
+    photos_error = float(center_error(with_photos.cam_from_world, gt))
+    assert render_only_error > 0.08, render_only_error  # the map's colours pull the render-only loss aside
+    assert photos_error < 0.4 * render_only_error, (photos_error, render_only_error)
+    assert torch.equal(ignored.cam_from_world, render_only.cam_from_world)  # weight 0: the photos are not used
+
+
+def test_a_photo_that_does_not_overlap_is_left_out():
+    case = plane_refine_case()
+    far_away = _view("elsewhere", case.camera, look_at(torch.tensor([40.0, 30.0, 2.6]), torch.tensor([40.0, 32.0, 0.0])))
+    config = LaplacianRefinerConfig(iterations=20, early_stopping=False)
+    alone = LaplacianRefiner(config).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    with_far = LaplacianRefiner(config).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer(), references=[far_away])
+    assert torch.equal(alone.cam_from_world, with_far.cam_from_world)
