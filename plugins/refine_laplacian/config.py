@@ -58,6 +58,9 @@ class LaplacianRefinerConfig:
     # nearest to the Phase-2 pose), each warped into the query through the map's depth
     # (reference_photos.py); 0 ignores them
     reference_weight: float = 1.0
+    # the share of the pixels seen by two or more of those photos that enters the term: those where the
+    # photos' warps agree best (where they disagree, the map's depth is wrong there); 1: every pixel
+    reference_consistent_share: float = 1.0
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; the mask is chosen anew per level
     # relative share of the iterations per level, coarse to fine (one weight per level; the finest
     # level takes the rounding remainder); empty: the even split

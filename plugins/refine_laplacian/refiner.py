@@ -126,6 +126,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.standardize_window must be 0 (whole mask) or an odd size, got {self.cfg.standardize_window}")
         if not self.cfg.reference_weight >= 0:
             raise ValueError(f"refiner.reference_weight must be >= 0, got {self.cfg.reference_weight}")
+        if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
+            raise ValueError(f"refiner.reference_consistent_share must be in (0, 1], got {self.cfg.reference_consistent_share}")
         if not self.cfg.residual_scale > 0:
             raise ValueError(f"refiner.residual_scale must be > 0, got {self.cfg.residual_scale}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
@@ -246,11 +248,13 @@ class LaplacianRefiner(Refiner):
         """``refiner.reference_weight`` x the mean over the reference photos of the weighted mean
         residual between the query and the photo warped through the rendered depth (detached: the
         map gives geometry, the photo colour), each over the mask's pixels it covers; None when no
-        photo covers ``MIN_OVERLAP`` of them."""
+        photo covers ``MIN_OVERLAP`` of them. With ``refiner.reference_consistent_share`` < 1 only
+        that share of the pixels seen by two or more photos enters, those where the photos' warps
+        agree best: where they disagree, the map's depth there is wrong (or a photo sees an occluder)."""
         rays, references = photos.at(camera, render.rgb.dtype)
         weights = start.weights.at(render.rgb)
         depth = render.depth.detach()
-        terms = []
+        warps = []  # (standardised warp [h, w, 3], standardised query [h, w, 3], overlap [h, w])
         for reference in references:
             warped, inside = warp_reference(reference, rays, depth, cam_from_world)
             overlap = weights * inside
@@ -258,11 +262,39 @@ class LaplacianRefiner(Refiner):
             if total < MIN_OVERLAP * float(weights.sum()):
                 continue
             overlap = overlap / total
-            residual = (self._standardize(warped, overlap) - self._standardize(start.raw_query, overlap)).abs().mean(-1)
-            terms.append((residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * overlap).sum())
+            warps.append((self._standardize(warped, overlap), self._standardize(start.raw_query, overlap), overlap))
+        if not warps:
+            return None
+        keep = self._consistent_pixels(warps)
+        terms = []
+        for warped, query, overlap in warps:
+            pixel_weights = overlap if keep is None else overlap * keep
+            if float(pixel_weights.sum()) <= 0:
+                continue
+            pixel_weights = pixel_weights / pixel_weights.sum()
+            residual = (warped - query).abs().mean(-1)
+            terms.append((residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * pixel_weights).sum())
         if not terms:
             return None
         return self.cfg.reference_weight * torch.stack(terms).mean()
+
+    def _consistent_pixels(self, warps: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]) -> torch.Tensor | None:
+        """``[h, w]`` 1 where two or more photos' warps agree best (their mean absolute deviation
+        within the ``reference_consistent_share`` quantile), else 0; None when the share is 1."""
+        share = self.cfg.reference_consistent_share
+        if share >= 1.0:
+            return None
+        with torch.no_grad():
+            covered = torch.stack([overlap > 0 for _, _, overlap in warps]).to(warps[0][0].dtype)  # [n, h, w]
+            count = covered.sum(0)
+            stacked = torch.stack([warped for warped, _, _ in warps])  # [n, h, w, 3]
+            mean = (stacked * covered[..., None]).sum(0) / count.clamp_min(1)[..., None]
+            spread = (((stacked - mean).abs().mean(-1)) * covered).sum(0) / count.clamp_min(1)  # [h, w]
+            seen_twice = count >= 2
+            if int(seen_twice.sum()) == 0:
+                return torch.zeros_like(spread)
+            threshold = torch.quantile(spread[seen_twice].float(), share)
+            return (seen_twice & (spread <= threshold)).to(spread.dtype)
 
     def _optimize_level(self, level: Level, start: LevelStart, finest: bool, pose: PoseParameters, optimizer, scheduler,
                         scene, renderer, render_dtype, progress: Progress, photos: ReferencePhotos | None = None) -> None:

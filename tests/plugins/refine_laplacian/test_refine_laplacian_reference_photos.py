@@ -90,3 +90,44 @@ def test_a_photo_that_does_not_overlap_is_left_out():
     alone = LaplacianRefiner(config).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
     with_far = LaplacianRefiner(config).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer(), references=[far_away])
     assert torch.equal(alone.cam_from_world, with_far.cam_from_world)
+
+
+class WrongDepthOnTheLeft(MockRenderer):
+    """A test double for a map whose depth is 30 % too far on the left third of every image."""
+
+    def render(self, scene, camera, cam_from_world, background=None):
+        out = super().render(scene, camera, cam_from_world, background)
+        out.depth = out.depth.clone()
+        out.depth[..., : camera.width // 3] *= 1.3
+        return out
+
+
+def test_consistent_share_drops_the_pixels_where_the_photos_disagree():
+    case = plane_refine_case()
+    camera, gt = case.camera, case.gt_cam_from_world
+    photos = [_view(name, camera, look_at(torch.tensor(center), torch.tensor([0.2, 0.4, 0.0])))
+              for name, center in (("left", [-0.1, -1.6, 2.6]), ("right", [0.7, -1.6, 2.6]), ("behind", [0.3, -2.0, 2.7]))]
+    refiner = LaplacianRefiner(LaplacianRefinerConfig(reference_consistent_share=0.5, mask="alpha_valid"))
+    render = WrongDepthOnTheLeft().render(None, camera, gt)
+    from lsgsfw_plugins.refine_laplacian.reference_photos import ReferencePhotos
+
+    rays, references = ReferencePhotos(photos).at(camera, torch.float32)
+    weights = (render.alpha > 0.5).float()
+    warps = []
+    for reference in references:
+        warped, inside = warp_reference(reference, rays, render.depth, gt)
+        overlap = weights * inside
+        warps.append((warped, case.query, overlap / overlap.sum()))
+    keep = refiner._consistent_pixels(warps)
+    wrong, right = keep[:, : camera.width // 3], keep[:, camera.width // 3:]
+    assert float(wrong.mean()) < 0.5 * float(right.mean()), (float(wrong.mean()), float(right.mean()))
+    assert LaplacianRefiner(LaplacianRefinerConfig())._consistent_pixels(warps) is None  # share 1: every pixel
+
+
+def test_bad_reference_settings_are_clear_errors():
+    import pytest
+
+    with pytest.raises(ValueError, match="reference_weight"):
+        LaplacianRefiner(LaplacianRefinerConfig(reference_weight=-1.0))
+    with pytest.raises(ValueError, match="reference_consistent_share"):
+        LaplacianRefiner(LaplacianRefinerConfig(reference_consistent_share=0.0))
