@@ -10,6 +10,7 @@ different config in the same folder is refused.
 
 from __future__ import annotations
 
+import inspect
 import logging
 import statistics
 import time
@@ -115,12 +116,16 @@ def build_stages(cfg: DictConfig) -> Stages:
     phases = cfg.pipeline.phases
     renderer = _create("renderer", cfg.renderer)
     check_renderer_device(renderer, cfg.renderer.name, pipeline_device(cfg.pipeline.device))
+    refiner = _create("refiner", cfg.refiner) if phases >= 3 else None
+    if refiner is not None and cfg.pipeline.refine_photos > 0 and "references" not in inspect.signature(refiner.refine).parameters:
+        raise ConfigError(f"pipeline.refine_photos={cfg.pipeline.refine_photos}: refiner={cfg.refiner.name} takes no database "
+                          "photos (its refine() has no `references` argument); set pipeline.refine_photos=0")
     return Stages(
         renderer=renderer,
         retriever=_create("retriever", cfg.retriever),
         relpose=_create("relpose", cfg.relpose) if phases >= 2 else None,
         searcher=_create("searcher", cfg.searcher) if phases >= 2 else None,
-        refiner=_create("refiner", cfg.refiner) if phases >= 3 else None,
+        refiner=refiner,
     )
 
 

@@ -75,3 +75,18 @@ def test_every_experiment_preset_builds_its_stages(experiment):
 
     stages = build_stages(compose("config", overrides=[f"experiment={experiment}"]))
     assert stages.renderer is not None and stages.retriever is not None
+
+
+def test_refine_photos_with_a_refiner_that_takes_none_is_refused_at_build(monkeypatch):
+    import lsgsfw.pipeline as pipeline
+    from lsgsfw.errors import ConfigError
+
+    class OldRefiner:  # a test double: a refiner written before `references` existed
+        def refine(self, query, camera, init_cam_from_world, scene, renderer):
+            raise AssertionError("not called")
+
+    original = pipeline._create
+    monkeypatch.setattr(pipeline, "_create", lambda kind, node: OldRefiner() if kind == "refiner" else original(kind, node))
+    with pytest.raises(ConfigError, match=r"pipeline.refine_photos=2: refiner=laplacian takes no database photos"):
+        pipeline.build_stages(compose("config", overrides=["pipeline.refine_photos=2"]))
+    assert isinstance(pipeline.build_stages(compose("config", overrides=["pipeline.refine_photos=0"])).refiner, OldRefiner)
