@@ -18,8 +18,11 @@ from ..config_checks import choice
 class InitConfig:
     """Where the first Gaussians come from."""
 
-    source: str = choice("auto", ("auto", "points", "random"))  # auto: the dataset's sparse points, else random
-    max_points: int = 50_000  # sparse points beyond this are subsampled
+    # auto: the dataset's sparse points; without them points triangulated from the database photos
+    # (triangulate.py), and random points when fewer than min_triangulated survive
+    source: str = choice("auto", ("auto", "points", "triangulate", "random"))
+    max_points: int = 50_000  # sparse (or triangulated) points beyond this are subsampled
+    min_triangulated: int = 500
     num_random: int = 20_000  # random points in the database cameras' frusta (no sparse points)
     random_depth: list[float] = field(default_factory=lambda: [0.05, 2.0])  # depth range x scene extent
     knn: int = 3  # initial scale: mean distance to this many nearest neighbours ...

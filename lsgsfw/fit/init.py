@@ -1,4 +1,5 @@
-"""The first Gaussians: from the dataset's sparse points, or random points in the cameras' frusta.
+"""The first Gaussians: from the dataset's sparse points, points triangulated from the database
+photos (:mod:`.triangulate`), or random points in the cameras' frusta.
 
 Each point becomes an isotropic Gaussian whose scale is the mean distance to its ``k`` nearest
 neighbours (the Inria trainer's rule), with the point's colour as the SH DC term and a low opacity.
@@ -14,6 +15,7 @@ import torch
 from ..data.dataset import PointCloud
 from ..types import View
 from .params import GaussianParameters
+from .triangulate import triangulated_points
 
 SH_C0 = 0.28209479177387814
 KNN_CHUNK = 512  # query rows per distance block: [512, P] floats stay small for P ~ 1e5
@@ -21,7 +23,7 @@ KNN_CHUNK = 512  # query rows per distance block: [512, P] floats stay small for
 
 @dataclass
 class Initialisation:
-    """The initial parameters and where they came from (``"points"`` or ``"random"``)."""
+    """The initial parameters and where they came from (``"points"``, ``"triangulated"`` or ``"random"``)."""
 
     params: GaussianParameters
     source: str
@@ -107,24 +109,35 @@ def _capped(count: int, cap: int) -> int:
 
 
 def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int, generator: torch.Generator,
-               max_gaussians: int = 0) -> Initialisation:
+               max_gaussians: int = 0, images: list[torch.Tensor] | None = None) -> Initialisation:
     """The initial Gaussians for ``cfg`` (an :class:`~lsgsfw.fit.config.InitConfig`), at most
     ``max_gaussians`` of them when it is positive (the densification cap holds from the start).
 
-    ``source=points`` without sparse points is a ValueError; ``auto`` falls back to random points.
+    ``images`` (``[H, W, 3]`` per view) are needed to triangulate. ``source=points`` without sparse
+    points is a ValueError; ``auto`` falls back to triangulated points, and to random points when
+    fewer than ``cfg.min_triangulated`` survive.
     """
     if cfg.source == "points" and points is None:
-        raise ValueError("fit.init.source=points, but the dataset has no sparse points (use fit.init.source=auto or random)")
+        raise ValueError("fit.init.source=points, but the dataset has no sparse points (use fit.init.source=auto, triangulate or random)")
     if points is not None and cfg.source in ("auto", "points"):
         wanted = int(cfg.max_points) if cfg.max_points > 0 else len(points)  # max_points 0: every point
         chosen, source = subsample(points, _capped(wanted, max_gaussians), generator), "points"
-    else:
-        depth = (float(cfg.random_depth[0]), float(cfg.random_depth[1]))
-        if not 0 < depth[0] < depth[1]:
-            raise ValueError(f"fit.init.random_depth must be 0 < near < far, got {list(cfg.random_depth)}")
-        count = _capped(int(cfg.num_random), max_gaussians)
-        chosen, source = random_frustum_points(views, count, depth, scene_extent(views), generator), "random"
-    return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
+        return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
+    if cfg.source == "triangulate" and images is None:
+        raise ValueError("fit.init.source=triangulate needs the database images")
+    if cfg.source in ("auto", "triangulate") and images is not None:
+        wanted = _capped(int(cfg.max_points) if cfg.max_points > 0 else 0, max_gaussians)
+        chosen = triangulated_points(views, images, wanted, generator)
+        if len(chosen) >= max(int(cfg.min_triangulated), 4) or (cfg.source == "triangulate" and len(chosen) >= 4):
+            return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), "triangulated")
+        if cfg.source == "triangulate":
+            raise ValueError(f"fit.init.source=triangulate: only {len(chosen)} points survived triangulation (use fit.init.source=random)")
+    depth = (float(cfg.random_depth[0]), float(cfg.random_depth[1]))
+    if not 0 < depth[0] < depth[1]:
+        raise ValueError(f"fit.init.random_depth must be 0 < near < far, got {list(cfg.random_depth)}")
+    count = _capped(int(cfg.num_random), max_gaussians)
+    chosen = random_frustum_points(views, count, depth, scene_extent(views), generator)
+    return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), "random")
 
 
 __all__ = ["Initialisation", "camera_centres", "gaussians_from_points", "initialise", "knn_mean_distance", "random_frustum_points", "scene_extent"]

@@ -134,10 +134,11 @@ def _start_or_resume(cfg: DictConfig, dataset, inputs: TrainerInputs, out_dir: P
     generator = torch.Generator().manual_seed(int(cfg.seed))
     try:
         init = initialise(dataset.load_points(), inputs.views, cfg.fit.init, int(cfg.fit.sh_degree), generator,
-                          max_gaussians=int(cfg.fit.densify.max_gaussians))
+                          max_gaussians=int(cfg.fit.densify.max_gaussians), images=inputs.images)
     except ValueError as error:
         raise ConfigError(str(error)) from error
-    log.info("initialised %d Gaussians from %s", len(init.params), "the dataset's sparse points" if init.source == "points" else "random points in the frusta")
+    origin = {"points": "the dataset's sparse points", "triangulated": "points triangulated from the database photos"}
+    log.info("initialised %d Gaussians from %s", len(init.params), origin.get(init.source, "random points in the frusta"))
     return Trainer(inputs, cfg.fit, init.params), init.source
 
 

@@ -9,13 +9,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from lsgsfw.features import gray_uint8, match_descriptors, rootsift
 from lsgsfw.interfaces import Renderer, Searcher
 from lsgsfw.types import Camera, GaussianScene, RenderOutput, SearchProblem, SearchResult
 
 from .config import PnPSearchConfig
-from lsgsfw.features import gray_uint8, rootsift
-
-from .features import match
 from .pnp import PnPSolution, lift_to_world, solve_pnp
 
 
@@ -69,7 +67,7 @@ class PnPSearcher(Searcher):
         query_xy, query_desc = self._features_of_query(query)
         reference = photo if photo is not None else render.rgb
         ref_xy, ref_desc = rootsift(gray_uint8(reference.clamp(0, 1)), cfg.max_keypoints, cfg.contrast_threshold)
-        pairs = match(query_desc, ref_desc, cfg.ratio, cfg.mutual)  # [M, 2] (query, ref)
+        pairs = match_descriptors(query_desc, ref_desc, cfg.ratio, cfg.mutual)  # [M, 2] (query, ref)
         info: dict[str, Any] = {"num_matches": int(len(pairs)), "reference": "photo" if photo is not None else "render"}
         if len(pairs) < cfg.min_inliers:
             return None, info

@@ -13,7 +13,7 @@ from lsgsfw.testing.contracts.searcher import plane_search_problem
 from lsgsfw.testing.mock_renderer import MockRenderer
 from lsgsfw.testing.scenes import ground_grid_scene, tiny_camera
 from lsgsfw_plugins.search_pnp.config import PnPSearchConfig
-from lsgsfw_plugins.search_pnp.features import match
+from lsgsfw.features import match_descriptors as match
 from lsgsfw_plugins.search_pnp.pnp import depth_step, lift_to_world, solve_pnp
 from lsgsfw_plugins.search_pnp.searcher import PnPSearcher, standardized_l1
 
