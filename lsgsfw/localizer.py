@@ -280,8 +280,9 @@ class Localizer:
         result = self.stages.refiner.refine(query, camera, init_cam_from_world, self.scene, self.stages.renderer, **extra)
         outcome.timings["refine"] = time.perf_counter() - t0
         outcome.diagnostics["refine"] = {"stop_reason": result.stop_reason, "iterations": int(result.pose_history.shape[0]),
-                                         "best_loss": float(result.best_loss), "references": [view.name for view in references],
-                                         **_serialisable_diagnostics(result.diagnostics)}
+                                         "best_loss": float(result.best_loss), **_serialisable_diagnostics(result.diagnostics)}
+        if references:
+            outcome.diagnostics["refine"]["references"] = [view.name for view in references]
         return result
 
 

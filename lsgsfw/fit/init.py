@@ -119,25 +119,26 @@ def initialise(points: PointCloud | None, views: list[View], cfg, sh_degree: int
     """
     if cfg.source == "points" and points is None:
         raise ValueError("fit.init.source=points, but the dataset has no sparse points (use fit.init.source=auto, triangulate or random)")
-    if points is not None and cfg.source in ("auto", "points"):
-        wanted = int(cfg.max_points) if cfg.max_points > 0 else len(points)  # max_points 0: every point
-        chosen, source = subsample(points, _capped(wanted, max_gaussians), generator), "points"
-        return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
     if cfg.source == "triangulate" and images is None:
         raise ValueError("fit.init.source=triangulate needs the database images")
+
+    def start_from(chosen: PointCloud, source: str) -> Initialisation:
+        return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), source)
+
+    max_points = int(cfg.max_points) if cfg.max_points > 0 else 0  # 0: every point
+    if points is not None and cfg.source in ("auto", "points"):
+        return start_from(subsample(points, _capped(max_points or len(points), max_gaussians), generator), "points")
     if cfg.source in ("auto", "triangulate") and images is not None:
-        wanted = _capped(int(cfg.max_points) if cfg.max_points > 0 else 0, max_gaussians)
-        chosen = triangulated_points(views, images, wanted, generator)
-        if len(chosen) >= max(int(cfg.min_triangulated), 4) or (cfg.source == "triangulate" and len(chosen) >= 4):
-            return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), "triangulated")
+        chosen = triangulated_points(views, images, _capped(max_points, max_gaussians), generator)
+        enough = 4 if cfg.source == "triangulate" else max(int(cfg.min_triangulated), 4)  # auto: else random points
+        if len(chosen) >= enough:
+            return start_from(chosen, "triangulated")
         if cfg.source == "triangulate":
             raise ValueError(f"fit.init.source=triangulate: only {len(chosen)} points survived triangulation (use fit.init.source=random)")
     depth = (float(cfg.random_depth[0]), float(cfg.random_depth[1]))
     if not 0 < depth[0] < depth[1]:
         raise ValueError(f"fit.init.random_depth must be 0 < near < far, got {list(cfg.random_depth)}")
-    count = _capped(int(cfg.num_random), max_gaussians)
-    chosen = random_frustum_points(views, count, depth, scene_extent(views), generator)
-    return Initialisation(gaussians_from_points(chosen, sh_degree, int(cfg.knn), float(cfg.opacity), float(cfg.scale)), "random")
+    return start_from(random_frustum_points(views, _capped(int(cfg.num_random), max_gaussians), depth, scene_extent(views), generator), "random")
 
 
 __all__ = ["Initialisation", "camera_centres", "gaussians_from_points", "initialise", "knn_mean_distance", "random_frustum_points", "scene_extent"]
