@@ -83,15 +83,16 @@ class ReferencePhotos:
     def __len__(self) -> int:
         return len(self.views)
 
-    def at(self, camera: Camera, dtype: torch.dtype) -> tuple[torch.Tensor, list[ReferencePhoto]]:
+    def at(self, camera: Camera, dtype: torch.dtype, device: torch.device | str = "cpu") -> tuple[torch.Tensor, list[ReferencePhoto]]:
         """Query rays ``[h, w, 3]`` and the photos for the query level ``camera``: each photo scaled
-        to that level's width (never up), so a coarse level samples coarse photos."""
+        to that level's width (never up), so a coarse level samples coarse photos; on ``device``
+        (where the renders are)."""
         key = (camera.width, camera.height)
         if key not in self._levels:
             photos = []
             for view in self.views:
                 factor = min(1.0, camera.width / max(1, view.camera.width))
                 image, scaled = scale_image_and_camera(self._images[view.name], view.camera, factor)
-                photos.append(ReferencePhoto(view.name, image.to(dtype), scaled, view.cam_from_world.to(torch.float64)))
-            self._levels[key] = (pixel_rays(camera), photos)
+                photos.append(ReferencePhoto(view.name, image.to(device, dtype), scaled, view.cam_from_world.to(device, torch.float64)))
+            self._levels[key] = (pixel_rays(camera).to(device), photos)
         return self._levels[key]

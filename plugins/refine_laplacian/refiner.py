@@ -251,7 +251,7 @@ class LaplacianRefiner(Refiner):
         photo covers ``MIN_OVERLAP`` of them. With ``refiner.reference_consistent_share`` < 1 only
         that share of the pixels seen by two or more photos enters, those where the photos' warps
         agree best: where they disagree, the map's depth there is wrong (or a photo sees an occluder)."""
-        rays, references = photos.at(camera, render.rgb.dtype)
+        rays, references = photos.at(camera, render.rgb.dtype, render.rgb.device)
         weights = start.weights.at(render.rgb)
         depth = render.depth.detach()
         warps = []  # (standardised warp [h, w, 3], standardised query [h, w, 3], overlap [h, w])
