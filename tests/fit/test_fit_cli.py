@@ -122,3 +122,30 @@ def test_fits_a_transforms_json_capture_from_random_points(tmp_path, capsys):
     assert main(["fit", "dataset=transforms_json", f"dataset.root={capture}", f"hydra.run.dir={out}", *QUICK, "fit.init.num_random=100"]) == 0
     summary = json.loads((out / "fit_summary.json").read_text())
     assert summary["init"] == "random" and summary["queries"]["count"] == 3 and (out / "map.ply").is_file()
+
+
+@pytest.mark.slow  # a whole (2-iteration) fit through Hydra with the triangulation: ~9 s
+@pytest.mark.ci  # the only check that the command hands the photos to the initialisation
+def test_a_textured_capture_without_points_starts_from_triangulated_points(tmp_path, capsys):
+    import torch
+
+    from lsgsfw.geometry import look_at
+    from lsgsfw.io.images import write_image
+    from lsgsfw.io.transforms_json import write_transforms_json
+    from lsgsfw.testing import MockRenderer, tiny_camera
+    from lsgsfw.types import View
+
+    renderer, camera = MockRenderer(detail=True), tiny_camera(160, 120, fov_deg=60)  # a plane with corners for SIFT
+    views = []
+    for index in range(6):
+        pose = look_at(torch.tensor([0.35 * index - 0.9, -1.2, 2.8]), torch.tensor([0.35 * index - 0.8, 0.6, 0.0]))
+        views.append(View(f"frame_{index:02d}.png", camera, pose, image=renderer.render(None, camera, pose).rgb.float()))
+    capture = tmp_path / "nerf"
+    for view in views:
+        write_image(capture / view.name, view.image)
+    write_transforms_json(capture / "transforms.json", views)
+    out = tmp_path / "out"
+    assert main(["fit", "dataset=transforms_json", f"dataset.root={capture}", f"hydra.run.dir={out}", *QUICK,
+                 "fit.iterations=2", "fit.init.min_triangulated=50"]) == 0
+    summary = json.loads((out / "fit_summary.json").read_text())
+    assert summary["init"] == "triangulated" and summary["num_gaussians"] >= 50
