@@ -121,3 +121,14 @@ def test_an_external_colmap_folder_is_localized_and_scored(tiny_run, tmp_path, t
     for record in records.values():
         assert record["status"] == "ok" and record["gt"] is not None
         assert record["phases"]["3"]["center_error"] < record["phases"]["1"]["center_error"]
+
+
+@pytest.mark.ci
+def test_refine_photos_reach_the_refiner_in_a_run(tmp_path, tiny_cache):
+    """The run hands the dataset's database to the localizer: the records name the photos Phase 3 used."""
+    run_dir = tmp_path / "photos"
+    result = localize(["dataset.preset=tiny", f"hydra.run.dir={run_dir}", "query.limit=1", "pipeline.refine_photos=2",
+                       "refiner.iterations=6"], tiny_cache, timeout=600)
+    assert result.returncode == 0, result.stderr[-4000:]
+    (record,) = _records(run_dir).values()
+    assert record["status"] == "ok" and len(record["diagnostics"]["refine"]["references"]) == 2
