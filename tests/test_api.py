@@ -50,6 +50,11 @@ class TestFromConfig:
         finally:
             torch.set_num_threads(previous)
 
+    def test_refine_photos_come_from_the_dataset_database(self, scene):
+        loc = Localizer.from_config(["dataset=colmap", f"dataset.root={scene}", "pipeline.phases=1", "pipeline.refine_photos=2"])
+        assert loc._engine.refine_photos == 2
+        assert [view.name for view in loc._engine.database] == [view.name for view in loc.dataset.database]
+
     def test_composes_the_cli_config(self, loc):
         assert Path(loc.cfg.dataset.root).is_dir() and loc.cfg.pipeline.phases == 1
         assert loc.cfg.refiner.name == "laplacian"  # the defaults of conf/config.yaml
