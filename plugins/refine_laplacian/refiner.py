@@ -74,7 +74,6 @@ class LevelStart:
     weights: PixelWeights
     query: torch.Tensor  # [h, w, 3], standardised when the mask says so
     info: dict[str, Any]
-    raw_query: torch.Tensor | None = None  # [h, w, 3] as loaded (the reference term standardises per overlap)
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
 
 
@@ -215,7 +214,7 @@ class LaplacianRefiner(Refiner):
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
-        start = LevelStart(weights, self._standardize(query, weights.weights), info, raw_query=query)
+        start = LevelStart(weights, self._standardize(query, weights.weights), info)
         if self.cfg.residual_loss != "l1":
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
@@ -240,10 +239,13 @@ class LaplacianRefiner(Refiner):
         """Eq. photo_loss: the weighted mean over pixels of the channel-mean |query - render| (each
         pixel's residual through ``refiner.residual_loss``)."""
         weights = start.weights.at(rendered)
-        residual = self._residual(rendered, start, weights)
+        return self._weighted_loss(self._residual(rendered, start, weights), weights, start)
+
+    def _weighted_loss(self, residual: torch.Tensor, weights: torch.Tensor, start: LevelStart) -> torch.Tensor:
+        """The ``weights``-weighted sum of the per-pixel residual ``[h, w]`` through ``refiner.residual_loss``."""
         return (residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * weights).sum()
 
-    def _reference_loss(self, render: RenderOutput, cam_from_world: torch.Tensor, camera: Camera, start: LevelStart,
+    def _reference_loss(self, render: RenderOutput, cam_from_world: torch.Tensor, level: Level, start: LevelStart,
                         photos: ReferencePhotos) -> torch.Tensor | None:
         """``refiner.reference_weight`` x the mean over the reference photos of the weighted mean
         residual between the query and the photo warped through the rendered depth (detached: the
@@ -251,9 +253,10 @@ class LaplacianRefiner(Refiner):
         photo covers ``MIN_OVERLAP`` of them. With ``refiner.reference_consistent_share`` < 1 only
         that share of the pixels seen by two or more photos enters, those where the photos' warps
         agree best: where they disagree, the map's depth there is wrong (or a photo sees an occluder)."""
-        rays, references = photos.at(camera, render.rgb.dtype, render.rgb.device)
+        rays, references = photos.at(level.camera, render.rgb.dtype, render.rgb.device)
         weights = start.weights.at(render.rgb)
         depth = render.depth.detach()
+        query = level.query.to(render.rgb.dtype)
         warps = []  # (standardised warp [h, w, 3], standardised query [h, w, 3], overlap [h, w])
         for reference in references:
             warped, inside = warp_reference(reference, rays, depth, cam_from_world)
@@ -262,18 +265,20 @@ class LaplacianRefiner(Refiner):
             if total < MIN_OVERLAP * float(weights.sum()):
                 continue
             overlap = overlap / total
-            warps.append((self._standardize(warped, overlap), self._standardize(start.raw_query, overlap), overlap))
+            warps.append((self._standardize(warped, overlap), self._standardize(query, overlap), overlap))
         if not warps:
             return None
         keep = self._consistent_pixels(warps)
         terms = []
-        for warped, query, overlap in warps:
-            pixel_weights = overlap if keep is None else overlap * keep
-            if float(pixel_weights.sum()) <= 0:
-                continue
-            pixel_weights = pixel_weights / pixel_weights.sum()
-            residual = (warped - query).abs().mean(-1)
-            terms.append((residual_loss(residual, self.cfg.residual_loss, start.residual_scale) * pixel_weights).sum())
+        for warped, standardized_query, overlap in warps:
+            pixel_weights = overlap  # sums to 1
+            if keep is not None:
+                pixel_weights = overlap * keep
+                if float(pixel_weights.sum()) <= 0:
+                    continue
+                pixel_weights = pixel_weights / pixel_weights.sum()
+            residual = (warped - standardized_query).abs().mean(-1)
+            terms.append(self._weighted_loss(residual, pixel_weights, start))
         if not terms:
             return None
         return self.cfg.reference_weight * torch.stack(terms).mean()
@@ -311,7 +316,7 @@ class LaplacianRefiner(Refiner):
             render = renderer.render(scene, level.camera, current.to(render_dtype))
             loss = self._loss(render.rgb, start)
             if photos is not None:
-                reference_loss = self._reference_loss(render, current, level.camera, start, photos)
+                reference_loss = self._reference_loss(render, current, level, start, photos)
                 loss = loss if reference_loss is None else loss + reference_loss
             value = float(loss.detach())
             if not math.isfinite(value):
