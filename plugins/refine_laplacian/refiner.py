@@ -36,6 +36,7 @@ from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
 from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
+from .standardized_l1 import MaskedPixels
 
 
 def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -75,6 +76,8 @@ class LevelStart:
     query: torch.Tensor  # [h, w, 3], standardised when the mask says so
     info: dict[str, Any]
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
+    # the weights gathered for the compiled loss (standardized_l1.py), where it computes this level's loss
+    pixels: MaskedPixels | None = None
 
 
 @dataclass
@@ -219,6 +222,8 @@ class LaplacianRefiner(Refiner):
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
             info["residual_scale"] = start.residual_scale
+        elif self.mask.standardize and self.cfg.standardize_window == 0 and start.weights.fixed and query.device.type == "cpu":
+            start.pixels = MaskedPixels(start.weights.weights, start.query)
         return start
 
     def _residual(self, rendered: torch.Tensor, start: LevelStart, weights: torch.Tensor) -> torch.Tensor:
@@ -237,7 +242,10 @@ class LaplacianRefiner(Refiner):
 
     def _loss(self, rendered: torch.Tensor, start: LevelStart) -> torch.Tensor:
         """Eq. photo_loss: the weighted mean over pixels of the channel-mean |query - render| (each
-        pixel's residual through ``refiner.residual_loss``)."""
+        pixel's residual through ``refiner.residual_loss``); computed by :mod:`.standardized_l1` where
+        the level gathered its pixels for it (same value and gradient)."""
+        if start.pixels is not None:
+            return start.pixels.loss(rendered)
         weights = start.weights.at(rendered)
         return self._weighted_loss(self._residual(rendered, start, weights), weights, start)
 

@@ -18,6 +18,9 @@ import torch
 class PixelWeights:
     """Loss weights ``[h, w]`` summing to 1, fixed for the level."""
 
+    #: the same weights at every iteration (``at`` ignores the render): the refiner may gather them once
+    fixed: bool = True
+
     def __init__(self, weights: torch.Tensor) -> None:
         self.weights = weights
 
