@@ -8,8 +8,9 @@ run's own refiner config):
     python benchmarks/bench_phase3_from_run.py RUN_DIR --variant "" --variant "pyramid_levels=3"
 
 Prints the machine, the command, and per variant: recall at the run's thresholds, median
-rotation / centre error (all queries and the challenging subset), median iterations and median
-refinement seconds per query.
+rotation / centre error (all queries and the challenging subset), median iterations, median
+refinement seconds per query and milliseconds per iteration; with several variants also each
+one's time per iteration against the first one's, per query (the arms of a query run back to back).
 """
 
 from __future__ import annotations
@@ -116,8 +117,14 @@ def main(argv: list[str]) -> int:
                 continue
             recall = " ".join(f"{sum(r['rot'] <= a and r['ctr'] <= b for r in chosen) / len(chosen) * 100:.1f}%@({a:g},{b:g})" for a, b in thresholds)
             med = lambda key: statistics.median(r[key] for r in chosen)  # noqa: E731
+            per_iteration = statistics.median(1e3 * r["s"] / r["its"] for r in chosen)
             print(f"  {subset:11s} n={len(chosen):2d} {recall} | median rot {med('rot'):.4f} deg, centre {med('ctr'):.4f} | "
-                  f"{med('its'):.0f} it | {med('s'):.2f} s/query")
+                  f"{med('its'):.0f} it | {med('s'):.2f} s/query | {per_iteration:.1f} ms/it")
+    if len(variants) > 1 and len(renderers) == 1:  # per-query time-per-iteration ratios against the first variant
+        first = arms[0][0]
+        for label, _, _ in arms[1:]:
+            ratios = [(b["s"] / b["its"]) / (a["s"] / a["its"]) for a, b in zip(rows[first], rows[label])]
+            print(f"median per-query ratio of the time per iteration [{label}] / [{first}]: {statistics.median(ratios):.3f}")
     if len(renderers) > 1:  # per-query time ratios of each renderer against the first, same variant
         first = next(iter(renderers))
         for label, refiner, renderer in arms:

@@ -222,7 +222,8 @@ class LaplacianRefiner(Refiner):
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
             info["residual_scale"] = start.residual_scale
-        elif self.mask.standardize and self.cfg.standardize_window == 0 and start.weights.fixed and query.device.type == "cpu":
+        elif (self.cfg.compiled_loss and self.mask.standardize and self.cfg.standardize_window == 0 and start.weights.fixed
+              and query.device.type == "cpu"):
             start.pixels = MaskedPixels(start.weights.weights, start.query)
         return start
 

@@ -1,6 +1,8 @@
 """The compiled loss (standardized_l1.py) against its reference twin: refiner.standardize and the
 weighted channel-mean L1 written with tensor operations, value and gradient."""
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -78,6 +80,7 @@ def test_the_refiner_uses_it_only_where_it_computes_the_same_loss():
         return seen
 
     assert all(gathered())
+    assert not any(gathered(compiled_loss=False))
     assert not any(gathered(residual_loss="log_l1"))
     assert not any(gathered(standardize_window=5))
     assert not any(gathered(mask="none"))
@@ -92,16 +95,6 @@ def test_a_refinement_follows_the_same_path_with_either_loss():
     query, camera, start_pose = case.query, case.camera, case.init_cam_from_world
     config = LaplacianRefinerConfig(iterations=30, early_stopping=False)
     compiled = LaplacianRefiner(config).refine(query, camera, start_pose, None, renderer)
-    tensor_only = LaplacianRefiner(config)
-    original = tensor_only._start_level
-
-    def without_gathering(*args, **kwargs):
-        start = original(*args, **kwargs)
-        if start is not None:
-            start.pixels = None
-        return start
-
-    tensor_only._start_level = without_gathering
-    reference = tensor_only.refine(query, camera, start_pose, None, renderer)
+    reference = LaplacianRefiner(dataclasses.replace(config, compiled_loss=False)).refine(query, camera, start_pose, None, renderer)
     assert compiled.loss_history == pytest.approx(reference.loss_history, rel=1e-3)
     assert torch.allclose(compiled.cam_from_world, reference.cam_from_world, atol=1e-5)
