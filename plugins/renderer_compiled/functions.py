@@ -107,8 +107,7 @@ def project(m, q, s, o, c, poses: np.ndarray, view: View) -> Projection:
     keep = np.empty((poses.shape[0], m.shape[0]), dtype=np.uint8)
     pk.cull_pairs(m, s, o, poses, view.fx, view.fy, view.cx, view.cy, view.width, view.height,
                   view.near, view.far, gain_x, gain_y, slack, keep)
-    # contiguous: np.nonzero's are strided views (contiguous only for <= 1 pair), a second specialisation
-    pair_pose, pair_gauss = (np.ascontiguousarray(a) for a in np.nonzero(keep))
+    pair_pose, pair_gauss = pk.kept_pairs(keep)
     num = pair_pose.shape[0]
     means2d, conics = np.empty((num, 2)), np.empty((num, 3))
     opac2d, depths = np.empty(num), np.empty(num)

@@ -37,28 +37,46 @@ def cull_pairs(means, scales, opacities, poses, fx, fy, cx, cy, width, height, n
 
     ``means, scales [N, 3]``, ``opacities [N]``, ``poses [B, 4, 4]``. A Gaussian of 3D reach ``R``
     (3.33 x its largest scale) at depth ``z`` reaches at most ``gain R / z + slack`` pixels from
-    its projected centre; the test multiplies through by ``z > 0`` (no division).
+    its projected centre; the test multiplies through by ``z > 0`` (no division). One pose at a time,
+    its entries held in locals, the tests combined without branches (1.6x faster than branching
+    per test, per pose entry read).
     """
-    num_poses, num = poses.shape[0], means.shape[0]
+    num = means.shape[0]
     half_w, half_h = 0.5 * width, 0.5 * height
-    for n in prange(num):
-        mx, my, mz = means[n, 0], means[n, 1], means[n, 2]
-        reach = EXTENT_MAX_SIGMA * max(scales[n, 0], max(scales[n, 1], scales[n, 2]))
-        bright = opacities[n] >= ALPHA_MIN
-        for b in range(num_poses):
-            keep[b, n] = 0
-            if not bright:
-                continue
-            z = poses[b, 2, 0] * mx + poses[b, 2, 1] * my + poses[b, 2, 2] * mz + poses[b, 2, 3]
-            if not (z > near and z < far):
-                continue
-            x = poses[b, 0, 0] * mx + poses[b, 0, 1] * my + poses[b, 0, 2] * mz + poses[b, 0, 3]
-            if abs(fx * x + (cx - half_w) * z) >= z * (half_w + slack) + gain_x * reach:
-                continue
-            y = poses[b, 1, 0] * mx + poses[b, 1, 1] * my + poses[b, 1, 2] * mz + poses[b, 1, 3]
-            if abs(fy * y + (cy - half_h) * z) >= z * (half_h + slack) + gain_y * reach:
-                continue
-            keep[b, n] = 1
+    offset_x, offset_y = cx - half_w, cy - half_h
+    bound_x, bound_y = half_w + slack, half_h + slack
+    for b in range(poses.shape[0]):
+        r00, r01, r02, t0 = poses[b, 0, 0], poses[b, 0, 1], poses[b, 0, 2], poses[b, 0, 3]
+        r10, r11, r12, t1 = poses[b, 1, 0], poses[b, 1, 1], poses[b, 1, 2], poses[b, 1, 3]
+        r20, r21, r22, t2 = poses[b, 2, 0], poses[b, 2, 1], poses[b, 2, 2], poses[b, 2, 3]
+        for n in prange(num):
+            mx, my, mz = means[n, 0], means[n, 1], means[n, 2]
+            reach = EXTENT_MAX_SIGMA * max(scales[n, 0], max(scales[n, 1], scales[n, 2]))
+            x = r00 * mx + r01 * my + r02 * mz + t0
+            y = r10 * mx + r11 * my + r12 * mz + t1
+            z = r20 * mx + r21 * my + r22 * mz + t2
+            inside = ((opacities[n] >= ALPHA_MIN) & (z > near) & (z < far)
+                      & (abs(fx * x + offset_x * z) < z * bound_x + gain_x * reach)
+                      & (abs(fy * y + offset_y * z) < z * bound_y + gain_y * reach))
+            keep[b, n] = 1 if inside else 0
+
+
+@njit(cache=True)
+def kept_pairs(keep):
+    """``(pair_pose, pair_gauss)`` ``[M]`` (int64, contiguous) of the entries of ``keep [B, N]`` set,
+    pose-major: ``np.nonzero``'s result, several times faster on one core."""
+    count = 0
+    for b in range(keep.shape[0]):
+        for n in range(keep.shape[1]):
+            count += keep[b, n]
+    pair_pose, pair_gauss = np.empty(count, np.int64), np.empty(count, np.int64)
+    at = 0
+    for b in range(keep.shape[0]):
+        for n in range(keep.shape[1]):
+            if keep[b, n]:
+                pair_pose[at], pair_gauss[at] = b, n
+                at += 1
+    return pair_pose, pair_gauss
 
 
 @njit(cache=True, inline="always")
