@@ -80,6 +80,9 @@ class FitOptions:
     sh_degree: int = choice(3, (0, 1, 2, 3))  # the map's final SH degree
     sh_degree_every: int = 400  # one more SH band every this many iterations
     ssim_weight: float = 0.2  # loss = (1 - w) L1 + w (1 - SSIM)
+    # + w x the mean relative error of the rendered depth at the initial sparse / triangulated points
+    # (sparse_depth.py); 0: off (also when the fit starts from random points)
+    depth_weight: float = 0.0
     exposure: bool = False  # per-database-image affine colour correction (not applied to the map)
     background: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     checkpoint_every: int = 500

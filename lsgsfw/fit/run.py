@@ -139,7 +139,9 @@ def _start_or_resume(cfg: DictConfig, dataset, inputs: TrainerInputs, out_dir: P
         raise ConfigError(str(error)) from error
     origin = {"points": "the dataset's sparse points", "triangulated": "points triangulated from the database photos"}
     log.info("initialised %d Gaussians from %s", len(init.params), origin.get(init.source, "random points in the frusta"))
-    return Trainer(inputs, cfg.fit, init.params), init.source
+    # the points the map starts from, where they are measured (sparse or triangulated): the depth term's targets
+    points = init.params.means.detach().clone() if init.source in ("points", "triangulated") else None
+    return Trainer(inputs, cfg.fit, init.params, depth_points=points), init.source
 
 
 def _train_with_progress(trainer: Trainer, cfg: DictConfig, save) -> None:

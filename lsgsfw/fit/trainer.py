@@ -23,6 +23,7 @@ from .densify_adc import AdaptiveDensityControl
 from .densify_mcmc import MCMCDensifier
 from .exposure import ExposureCompensation
 from .losses import photometric_loss, psnr
+from .sparse_depth import SparseDepth
 from .optim import GaussianOptimizer
 from .params import NAMES, GaussianParameters, is_finite
 
@@ -71,9 +72,14 @@ class Trainer:
     seconds: float = 0.0  # training time so far (wall clock), over all resumes
     cpu_seconds: float = 0.0  # the process's CPU time in those iterations (one thread: the time of one core)
     densify_counts: dict = field(default_factory=dict)
+    # [P, 3] world points whose depth the renders are held to (fit.depth_weight): the initial sparse or
+    # triangulated points; None: no depth term
+    depth_points: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
         opts = self.options
+        weight = float(getattr(opts, "depth_weight", 0.0))
+        self.sparse_depth = SparseDepth(self.depth_points, self.inputs.views) if weight > 0 and self.depth_points is not None else None
         self.optimizer = GaussianOptimizer(self.params, opts.lr, self.inputs.extent, opts.iterations)
         generator = torch.Generator().manual_seed(self.inputs.seed + 1)
         strategy = opts.densify.strategy
@@ -110,6 +116,8 @@ class Trainer:
         out = self.inputs.renderer.render(self.params.scene(self.active_sh_degree(t)), view.camera, view.cam_from_world.float(), self.background)
         rgb = out.rgb if self.exposure is None else self.exposure.apply(out.rgb, index)
         loss = photometric_loss(rgb, target, float(self.options.ssim_weight))
+        if self.sparse_depth is not None:
+            loss = loss + float(self.options.depth_weight) * self.sparse_depth.loss(index, out.depth, out.alpha)
         if self.densifier is not None:
             loss = loss + self.densifier.regularisation(self.params)
         if not math.isfinite(float(loss.detach())):
@@ -169,6 +177,7 @@ class Trainer:
             "seconds": self.seconds,
             "cpu_seconds": self.cpu_seconds,
             "densify_counts": dict(self.densify_counts),
+            "depth_points": self.depth_points,
         }
 
     @classmethod
@@ -178,7 +187,7 @@ class Trainer:
         trainer = cls(inputs, options, params, iteration=int(state["iteration"]),
                       curves=[CurvePoint(**p) for p in state["curves"]], seconds=float(state["seconds"]),
                       cpu_seconds=float(state["cpu_seconds"]),
-                      densify_counts=dict(state["densify_counts"]))
+                      densify_counts=dict(state["densify_counts"]), depth_points=state.get("depth_points"))
         trainer.optimizer.load_state_dict(state["optimizer"])
         if trainer.densifier is not None and state["densifier"] is not None:
             trainer.densifier.load_state_dict(state["densifier"])
