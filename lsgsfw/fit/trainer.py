@@ -23,9 +23,9 @@ from .densify_adc import AdaptiveDensityControl
 from .densify_mcmc import MCMCDensifier
 from .exposure import ExposureCompensation
 from .losses import photometric_loss, psnr
-from .sparse_depth import SparseDepth
 from .optim import GaussianOptimizer
 from .params import NAMES, GaussianParameters, is_finite
+from .sparse_depth import SparseDepth
 
 
 class NonFiniteTraining(RuntimeError):
@@ -78,8 +78,8 @@ class Trainer:
 
     def __post_init__(self) -> None:
         opts = self.options
-        weight = float(getattr(opts, "depth_weight", 0.0))
-        self.sparse_depth = SparseDepth(self.depth_points, self.inputs.views) if weight > 0 and self.depth_points is not None else None
+        held_to_points = float(opts.depth_weight) > 0 and self.depth_points is not None
+        self.sparse_depth = SparseDepth(self.depth_points, self.inputs.views) if held_to_points else None
         self.optimizer = GaussianOptimizer(self.params, opts.lr, self.inputs.extent, opts.iterations)
         generator = torch.Generator().manual_seed(self.inputs.seed + 1)
         strategy = opts.densify.strategy

@@ -222,10 +222,16 @@ class LaplacianRefiner(Refiner):
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
             info["residual_scale"] = start.residual_scale
-        elif (self.cfg.compiled_loss and self.mask.standardize and self.cfg.standardize_window == 0 and start.weights.fixed
-              and query.device.type == "cpu"):
+        if self._compiled_loss_applies(start, query):
             start.pixels = MaskedPixels(start.weights.weights, start.query)
         return start
+
+    def _compiled_loss_applies(self, start: LevelStart, query: torch.Tensor) -> bool:
+        """Does :mod:`.standardized_l1` compute this level's loss? Only what it implements: plain L1
+        of globally standardised images, weights fixed for the level, CPU tensors."""
+        cfg = self.cfg
+        return (cfg.compiled_loss and cfg.residual_loss == "l1" and self.mask.standardize and cfg.standardize_window == 0
+                and start.weights.fixed and query.device.type == "cpu")
 
     def _residual(self, rendered: torch.Tensor, start: LevelStart, weights: torch.Tensor) -> torch.Tensor:
         """Channel-mean |query - render| ``[h, w]`` (both standardised over ``weights`` ``[h, w]`` when the mask says so)."""
