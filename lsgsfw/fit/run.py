@@ -46,6 +46,8 @@ def check_fit_config(cfg: DictConfig) -> None:
         raise ConfigError(f"fit.iterations={fit.iterations}: must be at least 1")
     if fit.densify.max_gaussians < 1:
         raise ConfigError(f"fit.densify.max_gaussians={fit.densify.max_gaussians}: must be at least 1")
+    if not fit.depth_weight >= 0:  # also NaN
+        raise ConfigError(f"fit.depth_weight={fit.depth_weight}: must be at least 0 (0: no depth term)")
 
 
 def build_renderer(cfg: DictConfig):

@@ -106,6 +106,12 @@ def test_misspelt_choice_is_one_line(tmp_path, capsys):
     assert "fit.densify.strategy=mcmcc" in error_line(capsys)
 
 
+def test_a_negative_depth_weight_is_one_line(tmp_path, capsys):
+    capture = write_colmap_capture(tmp_path / "capture")
+    assert fit(capture, tmp_path / "out", "fit.depth_weight=-1") == 2
+    assert "fit.depth_weight=-1" in error_line(capsys)
+
+
 @pytest.mark.slow  # three / one whole fits through Hydra: 10-20 s of CPU
 def test_fits_a_transforms_json_capture_from_random_points(tmp_path, capsys):
     from lsgsfw.io.images import write_image
