@@ -88,8 +88,6 @@ class ReselectedBlocks(PixelWeights):
     """Block weights selected again from each iteration's render; after a drop, the full image
     from the second iteration on (the first keeps the blocks it was scored with)."""
 
-    fixed = False
-
     def __init__(self, first_blocks: list[Block], dropped: bool, grid: int, threshold: float, shape: tuple[int, int], like: torch.Tensor) -> None:
         self.height, self.width = shape
         super().__init__(block_weights(first_blocks, self.height, self.width, like))

@@ -18,15 +18,18 @@ import torch
 class PixelWeights:
     """Loss weights ``[h, w]`` summing to 1, fixed for the level."""
 
-    #: the same weights at every iteration (``at`` ignores the render): the refiner may gather them once
-    fixed: bool = True
-
     def __init__(self, weights: torch.Tensor) -> None:
         self.weights = weights
 
     def at(self, rgb: torch.Tensor) -> torch.Tensor:
         """The weights ``[h, w]`` for the loss of one iteration's render ``rgb`` ``[h, w, 3]``."""
         return self.weights
+
+    @property
+    def fixed(self) -> bool:
+        """The same weights at every iteration, so the refiner may gather them once: true unless a
+        subclass overrides :meth:`at` (a mask that re-selects from each render)."""
+        return type(self).at is PixelWeights.at
 
 
 class PixelMask(ABC):

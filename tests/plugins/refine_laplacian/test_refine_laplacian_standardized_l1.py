@@ -98,3 +98,15 @@ def test_a_refinement_follows_the_same_path_with_either_loss():
     reference = LaplacianRefiner(dataclasses.replace(config, compiled_loss=False)).refine(query, camera, start_pose, None, renderer)
     assert compiled.loss_history == pytest.approx(reference.loss_history, rel=1e-3)
     assert torch.allclose(compiled.cam_from_world, reference.cam_from_world, atol=1e-5)
+
+
+def test_weights_that_re_select_per_render_are_never_gathered():
+    """A third-party mask's weights that override ``at`` count as re-selected without saying so."""
+    from lsgsfw_plugins.refine_laplacian.masks import PixelWeights
+
+    class Shifting(PixelWeights):
+        def at(self, rgb):
+            return self.weights.roll(1, 0)
+
+    weights = torch.full((4, 5), 1 / 20)
+    assert PixelWeights(weights).fixed and not Shifting(weights).fixed
