@@ -76,7 +76,7 @@ def test_the_refiner_uses_it_only_where_it_computes_the_same_loss():
         original = refiner._loss
         refiner._loss = lambda rendered, start: (seen.append(start.pixels is not None), original(rendered, start))[1]
         result = refiner.refine(query, camera, start_pose, None, renderer)
-        assert torch.isfinite(torch.tensor(result.loss_history)).all()
+        assert torch.isfinite(torch.as_tensor(result.loss_history)).all()
         return seen
 
     assert all(gathered())
