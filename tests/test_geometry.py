@@ -264,3 +264,17 @@ def test_look_at_orientation():
     assert (nadir[:3, :3] @ torch.tensor([0.0, 1.0, 0.0], dtype=F64))[1] < 0
     # looking along up: still a valid rotation
     _assert_rotation(look_at(torch.tensor([0.0, 0.0, 3.0]), torch.zeros(3))[:3, :3])
+
+
+def test_project_to_pixels_inverts_pixel_rays_and_marks_points_behind():
+    from lsgsfw.geometry.projection import pixel_ray_camera, project_to_pixels
+    from lsgsfw.types import Camera
+
+    camera = Camera.from_fxfycxcy(64, 48, 50.0, 55.0, 31.0, 25.0)
+    pixels = torch.tensor([[0.5, 0.5], [31.0, 25.0], [63.5, 47.5]], dtype=torch.float64)
+    points = pixel_ray_camera(pixels, camera) * torch.tensor([[2.0], [5.0], [0.5]], dtype=torch.float64)
+    u, v, in_front = project_to_pixels(points, camera)
+    assert torch.allclose(torch.stack([u, v], -1), pixels) and in_front.all()
+    behind = torch.tensor([[0.1, 0.2, -1.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
+    u, v, in_front = project_to_pixels(behind, camera)
+    assert not in_front.any() and torch.isfinite(u).all() and torch.isfinite(v).all()

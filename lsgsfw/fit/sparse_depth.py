@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import torch
 
+from ..geometry.projection import project_to_pixels
 from ..types import View
 
 RELATIVE_CUTOFF = 0.05  # |rendered - point| / point depth beyond this: another surface (occluded), not a depth error
@@ -29,14 +30,10 @@ class SparseDepth:
     def _project(self, view: View) -> tuple[torch.Tensor, torch.Tensor]:
         camera, pose = view.camera, view.cam_from_world.float()
         in_camera = self.points @ pose[:3, :3].T + pose[:3, 3]  # [P, 3]
-        z = in_camera[:, 2]
-        front = z > 1e-6
-        safe_z = torch.where(front, z, torch.ones_like(z))
-        u = camera.fx * in_camera[:, 0] / safe_z + camera.cx  # pixel centres at +0.5: floor gives the pixel
-        v = camera.fy * in_camera[:, 1] / safe_z + camera.cy
-        inside = front & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+        u, v, in_front = project_to_pixels(in_camera, camera)
+        inside = in_front & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
         pixel = v[inside].floor().long() * camera.width + u[inside].floor().long()
-        return pixel, z[inside]
+        return pixel, in_camera[inside, 2]
 
     def loss(self, view_index: int, depth: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
         """Mean relative depth error (scalar, differentiable to ``depth``) of view ``view_index``'s

@@ -16,6 +16,18 @@ def pixel_ray_camera(pixel: torch.Tensor, camera: Camera) -> torch.Tensor:
     return torch.stack([x, y, torch.ones_like(x)], -1)
 
 
+def project_to_pixels(points_camera: torch.Tensor, camera: Camera, min_depth: float = 1e-6) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Continuous pixel coordinates ``u``, ``v`` ``[...]`` of camera-frame points ``[..., 3]`` (pixel
+    centres at +0.5: ``floor`` gives the pixel) and the bool ``[...]`` of those in front (z >
+    ``min_depth``); points behind get finite, meaningless coordinates (z replaced by 1)."""
+    z = points_camera[..., 2]
+    in_front = z > min_depth
+    safe_z = torch.where(in_front, z, torch.ones_like(z))
+    u = camera.fx * points_camera[..., 0] / safe_z + camera.cx
+    v = camera.fy * points_camera[..., 1] / safe_z + camera.cy
+    return u, v, in_front
+
+
 def backproject_pixel(
     pixel: torch.Tensor,
     depth: torch.Tensor,

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from lsgsfw.geometry.projection import project_to_pixels
 from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.types import Camera, View
 
@@ -59,12 +60,9 @@ def warp_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.T
     points_world = (points_cam - translation) @ rotation  # R^T (p - t), row vectors
     ref_rotation, ref_translation = reference.cam_from_world[:3, :3], reference.cam_from_world[:3, 3]
     points_ref = points_world @ ref_rotation.T + ref_translation
-    z = points_ref[..., 2]
-    safe_z = torch.where(z > 1e-6, z, torch.ones_like(z))
     cam = reference.camera
-    u = cam.fx * points_ref[..., 0] / safe_z + cam.cx
-    v = cam.fy * points_ref[..., 1] / safe_z + cam.cy
-    inside = (z > 1e-6) & (u >= 1.0) & (u <= cam.width - 1.0) & (v >= 1.0) & (v <= cam.height - 1.0)
+    u, v, in_front = project_to_pixels(points_ref, cam)
+    inside = in_front & (u >= 1.0) & (u <= cam.width - 1.0) & (v >= 1.0) & (v <= cam.height - 1.0)
     # grid_sample's align_corners=False puts pixel centres at +0.5, as ours
     grid = torch.stack([2.0 * u / cam.width - 1.0, 2.0 * v / cam.height - 1.0], -1)
     image = reference.image.permute(2, 0, 1)[None]  # [1, 3, h, w]

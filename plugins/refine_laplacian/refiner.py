@@ -36,14 +36,14 @@ from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
 from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
-from .standardized_l1 import MaskedPixels
+from .standardized_l1 import STD_EPS, MaskedPixels
 
 
 def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """``image`` ``[h, w, 3]`` with zero weighted mean and unit weighted std per channel (``weights`` ``[h, w]`` sum to 1)."""
     w = weights[..., None]
     mean = (image * w).sum((0, 1))
-    std = (((image - mean) ** 2) * w).sum((0, 1)).add(1e-6).sqrt()
+    std = (((image - mean) ** 2) * w).sum((0, 1)).add(STD_EPS).sqrt()
     return (image - mean) / std
 
 

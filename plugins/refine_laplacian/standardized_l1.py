@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from numba import njit
 
-STD_EPS = 1e-6  # added to the variance, as refiner.standardize
+STD_EPS = 1e-6  # added to the variance (here and in refiner.standardize, the tensor version)
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"}, error_model="numpy")  # NaN and inf propagate (the refiner stops on them)
