@@ -388,6 +388,7 @@ def _backward_tile(t, tile_start, fragments, background, tile_size, tiles_x, til
         st[B_STOP + q] = zero  # 0 outside the image: no fragment is composited there
     last = 0
     bg_gr = bg_gg = bg_gb = zero
+    gradient_here = False  # a loss over some pixels only (the refiner's mask) leaves whole tiles without gradient
     for py in range(py0, py1 + 1):
         for px in range(px0, px1 + 1):
             p = np.uint64((py - py0) * tile_size + (px - px0))
@@ -404,12 +405,15 @@ def _backward_tile(t, tile_start, fragments, background, tile_size, tiles_x, til
                 g3 = g_depth[b, py, px] / alpha
                 g4 -= g3 * depth_out[b, py, px]
             st[B_GR + p], st[B_GG + p], st[B_GB + p], st[B_GD + p], st[B_GA + p] = g0, g1, g2, g3, g4
+            gradient_here |= (g0 != zero) | (g1 != zero) | (g2 != zero) | (g3 != zero) | (g4 != zero)  # NaN counts
             st[B_BEHIND + p] = (out[b, py, px, 0] * g0 + out[b, py, px, 1] * g1 + out[b, py, px, 2] * g2
                                 + out[b, py, px, 3] * g3 + out[b, py, px, 4] * g4)
             stopped = walked[b, py, px]
             st[B_STOP + p] = real(stopped)
             last = max(last, stopped)
     grad_background[t, 0], grad_background[t, 1], grad_background[t, 2] = bg_gr, bg_gg, bg_gb
+    if not gradient_here:  # every entry's gradient is 0: its rows were zeroed above
+        return
     for k in range(last):
         k_real = real(k)
         e = start + k
@@ -469,7 +473,8 @@ def composite_backward(tile_start, fragments, background, tile_size, tiles_x, ti
     :func:`composite_forward`'s render ``g_rgb [B, H, W, 3]``, ``g_depth``, ``g_alpha [B, H, W]``
     (zeros for an output without gradient), first turned into the gradient of its ``out`` per pixel.
     Then the same branch-free fragment-major walk, each pair's gradient summed over the tile's
-    pixels in registers (``reassoc``: those sums may be vectorized). The part
+    pixels in registers (``reassoc``: those sums may be vectorized); a tile none of whose pixels has a
+    gradient (outside the refiner's mask) is not walked, its entries' gradients are 0. The part
     of ``out . g`` behind a fragment is ``out . g`` less the running sum of the fragments before it."""
     for t in prange(tile_start.shape[0] - 1):
         _backward_tile(t, tile_start, fragments, background, tile_size, tiles_x, tiles_y, width, height, real, out,

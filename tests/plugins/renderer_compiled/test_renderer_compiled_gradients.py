@@ -36,6 +36,23 @@ def test_gradients_match_reference_autograd(saturated, antialiased):
     assert_close_gradients(fast, ref, rtol=1e-9)  # float64: far tighter than the issue's 1e-4
 
 
+def test_gradients_of_a_loss_over_some_tiles_match_reference_autograd():
+    """The refiner's mask leaves whole tiles without gradient, and the backward skips them: every field's
+    gradient still agrees, a tile with a single weighted pixel included."""
+    scene, pose = edge_case_scene(seed=5, sh_degree=2)
+    camera = edge_case_camera()
+    w_rgb, w_depth, w_alpha = make_weights(camera, seed=6)
+    kept = torch.zeros(camera.height, camera.width, dtype=torch.bool)
+    kept[:8, :16] = True  # two whole 8 x 8 tiles
+    kept[20, 30] = True  # one pixel of another tile
+    weights = (w_rgb * kept[..., None], w_depth * kept, w_alpha * kept)
+    background = torch.tensor([0.3, 0.2, 0.1], dtype=torch.float64)
+    fast = all_gradients(CompiledRenderer({"tile_size": 8}).render, scene, camera, pose, background, weights)
+    ref = all_gradients(reference_render, scene, camera, pose, background, weights)
+    assert any(float(g.abs().sum()) > 0 for g in fast.values())
+    assert_close_gradients(fast, ref, rtol=1e-9)
+
+
 def test_batched_gradients_match_reference_autograd():
     scene, pose = edge_case_scene(seed=9, sh_degree=1)
     camera = edge_case_camera()
