@@ -3,7 +3,7 @@
 defaults:
   - lsgsfw_fit_base
   - dataset: synthetic_uav
-  - renderer: torch
+  - renderer: compiled  # 1.8x faster than torch for the same map (README, "Fit a map")
   - _self_
 
 dataset:

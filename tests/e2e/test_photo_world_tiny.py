@@ -11,7 +11,9 @@ All five queries, because on a map this coarse Phase 3 settles 0.15-0.6 degrees 
 query whose Phase 2 is already closer gets no better, and with three queries the medians' ratio
 rested on one query (renderer=torch and renderer=compiled differ in the last bits of their renders,
 which moved two Phase-2 poses and the 3-query ratio from 0.28 to 0.89; with five: 0.12 and 0.31).
-Measured on the 2 shared cores: about 75 s of CPU for the whole test (one thread throughout).
+Measured on the 2 shared cores: about 75 s of CPU for the whole test (one thread throughout; 28 s on
+the faster machine of 2026-12-21, where the fit with renderer=compiled, now the fit's default, took
+8.5 s, reached 21.0 dB and Phase 3 / Phase 2 medians of 0.18x rotation, 0.23x centre).
 """
 
 from __future__ import annotations

@@ -100,6 +100,16 @@ def test_cfg_job_prints_the_fit_config(capsys):
     assert "map_required: false" in out and "densify:" in out and "strategy: adc" in out
 
 
+def test_the_photo_world_fits_with_the_fit_commands_default_renderer(capsys):
+    """The photo world's cached map is fitted as `lsgsfw fit` would fit it: the same renderer."""
+    from omegaconf import OmegaConf
+
+    from lsgsfw.data.photo_world.map_source import FIT_RENDERER
+
+    assert main(["fit", "dataset=colmap", "dataset.root=/nowhere", "--cfg", "job"]) == 0
+    assert OmegaConf.create(capsys.readouterr().out).renderer.name == FIT_RENDERER == "compiled"
+
+
 def test_misspelt_choice_is_one_line(tmp_path, capsys):
     capture = write_colmap_capture(tmp_path / "capture")
     assert fit(capture, tmp_path / "out", "fit.densify.strategy=mcmcc") == 2

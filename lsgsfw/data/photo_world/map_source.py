@@ -26,7 +26,7 @@ from ..dataset import explicit_map
 
 log = logging.getLogger("lsgsfw.data.photo_world")
 
-FIT_RENDERER = "torch"  # the renderer the cached maps are fitted with (default options)
+FIT_RENDERER = "compiled"  # the renderer the cached maps are fitted with (default options): lsgsfw fit's default
 
 
 class MapUnavailableError(FileNotFoundError):
