@@ -7,7 +7,7 @@ points) without a map. Names sorted, every third frame is a held-out query (neve
 The fit runs as the CLI does (``python -m lsgsfw fit dataset=colmap ...``, one torch thread) and
 the script prints wall time, training time, iterations, Gaussian count and held-out PSNR / SSIM.
 
-    nice -n 19 python benchmarks/fit.py [--frames 60] [--iterations 1200] [--strategy adc] [FIT OVERRIDES...]
+    nice -n 19 python benchmarks/fit.py [--frames 60] [--iterations N] [--strategy adc] [FIT OVERRIDES...]
 
 With ``--photo-world PRESET[:WxH]`` the capture is that photo world instead (its database photos
 trained, its queries held out), and the held-out PSNR is also given against each query's
@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 
 import torch
+
+from lsgsfw.fit.config import FitOptions
 
 
 def build_capture(folder: Path, frames: int) -> Path:
@@ -89,7 +91,7 @@ def photo_world_scores(spec: str, cache_dir: str | None, map_path: Path) -> dict
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="flight frames; a third are held out")
-    parser.add_argument("--iterations", type=int, default=1200)
+    parser.add_argument("--iterations", type=int, default=FitOptions().iterations, help="default: lsgsfw fit's")
     parser.add_argument("--strategy", default="adc", choices=("adc", "mcmc", "none"))
     parser.add_argument("--work", type=Path, default=Path("outputs/bench_fit"))
     parser.add_argument("--tag", default="", help="suffix of the run folder")

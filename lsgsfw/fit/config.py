@@ -76,7 +76,9 @@ class DensifyConfig:
 class FitOptions:
     """The optimisation: iterations, loss, SH ramp, exposure, checkpoints."""
 
-    iterations: int = 1200  # 9.9 min on one core for 40 views at 320x240, 27.0 dB held-out (benchmarks/fit.py)
+    # 334 s of CPU on one core for 40 views at 320x240 (the stand-in of benchmarks/fit.py), 29.4 dB held out; 1200 (the
+    # default before) gave 1.0-1.2 dB less held out on the 28-view small photo world, the same on the 10-view tiny one
+    iterations: int = 3600
     sh_degree: int = choice(3, (0, 1, 2, 3))  # the map's final SH degree
     sh_degree_every: int = 400  # one more SH band every this many iterations
     ssim_weight: float = 0.2  # loss = (1 - w) L1 + w (1 - SSIM)
