@@ -9,7 +9,7 @@ import torch
 from lsgsfw.fit.config import DensifyConfig, LearningRateConfig
 from lsgsfw.fit.densify_adc import AdaptiveDensityControl
 from lsgsfw.fit.densify_mcmc import MCMCDensifier, relocated_opacity_and_scale
-from lsgsfw.fit.optim import GaussianOptimizer, exponential_lr
+from lsgsfw.fit.optim import ADAM_EPS, GaussianOptimizer, exponential_lr, fast_adam
 from lsgsfw.fit.params import GaussianParameters
 
 
@@ -63,6 +63,28 @@ class TestGaussianOptimizer:
         assert len(optimizer.params) == 3
         assert torch.equal(after[:2], before[[0, 2]]) and bool((after[2] == 0).all())
         assert optimizer.adam.param_groups[0]["params"][0] is optimizer.params.means
+
+
+    def test_fast_adam_steps_as_the_plain_loop(self):
+        """Fused (or multi-tensor) Adam: the plain implementation's update over a few steps, with a
+        learning rate that changes between them, as the means' does."""
+        g = torch.Generator().manual_seed(3)
+        start = [torch.randn(50, 3, generator=g), torch.randn(50, 15, 3, generator=g)]
+        grads = [[torch.randn(t.shape, generator=g) for t in start] for _ in range(4)]
+        ends = []
+        for make in (fast_adam, lambda groups: torch.optim.Adam(groups, lr=0.0, eps=ADAM_EPS, foreach=False)):
+            tensors = [t.clone().requires_grad_(True) for t in start]
+            adam = make([{"params": [t], "lr": 1e-2} for t in tensors])
+            assert make is not fast_adam or adam.defaults["fused"] or adam.defaults["foreach"]
+            for step, step_grads in enumerate(grads):
+                adam.param_groups[0]["lr"] = 1e-2 * 0.5 ** step
+                for t, grad in zip(tensors, step_grads):
+                    t.grad = grad.clone()
+                adam.step()
+            ends.append([t.detach() for t in tensors])
+        for fast, plain in zip(*ends):
+            assert torch.allclose(fast, plain, rtol=1e-5, atol=1e-6)
+            assert not torch.equal(fast, torch.zeros_like(fast))
 
 
 class TestMCMC:
