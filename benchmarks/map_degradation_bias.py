@@ -5,11 +5,13 @@ shows a biased objective, not a search problem) against maps that each carry one
 degradations (``lsgsfw/data/synthetic_uav/degrade.py``) and nothing else, beside the ground-truth map
 and the dataset's own map (all of them together):
 
-    python benchmarks/map_degradation_bias.py --preset survey_city_low --seed 0 [--every 2] [-- refiner overrides]
+    python benchmarks/map_degradation_bias.py --preset survey_city_low --seed 0 [--every 2] [--surface-roughness 0] [-- refiner overrides]
 
 Prints the machine, the command and, per map, the median rotation / centre error at the end of the
 refinement and the recall at (0.1 deg, 0.2 m). The maps are rebuilt in memory from the preset (the
 flight, layout and bad-region placement are those of the dataset, only the degradation differs).
+``--surface-roughness`` builds the world (the photos, the maps) with another roughness: 0 is the
+world of coplanar splats the generator drew before it had one.
 """
 
 from __future__ import annotations
@@ -45,12 +47,13 @@ DEGRADATIONS = {
 }
 
 
-def degraded_maps(preset: str, seed: int) -> dict[str, object]:
-    """Map name -> GaussianScene: the ground truth, one map per degradation, and all of them."""
-    full = preset_params(preset, seed=seed)
-    maps = {"ground truth": plan_scenes(preset_params(preset, seed=seed, **NO_DEGRADATION)).city.scene}
+def degraded_maps(preset: str, seed: int, **world: float) -> dict[str, object]:
+    """Map name -> GaussianScene: the ground truth, one map per degradation, and all of them;
+    ``world``: parameters of the world (e.g. ``surface_roughness``) for all of them."""
+    full = preset_params(preset, seed=seed, **world)
+    maps = {"ground truth": plan_scenes(preset_params(preset, seed=seed, **world, **NO_DEGRADATION)).city.scene}
     for name, keys in DEGRADATIONS.items():
-        params = preset_params(preset, seed=seed, **{**NO_DEGRADATION, **{key: getattr(full, key) for key in keys}})
+        params = preset_params(preset, seed=seed, **world, **{**NO_DEGRADATION, **{key: getattr(full, key) for key in keys}})
         maps[name] = plan_scenes(params).degraded.scene
     maps["all (the dataset's map)"] = plan_scenes(full).degraded.scene
     return maps
@@ -61,20 +64,23 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--preset", default="survey_city_low", choices=sorted(SURVEY_PRESETS))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--every", type=int, default=2, help="refine every n-th query")
+    parser.add_argument("--surface-roughness", type=float, default=None, help="the world's roughness (default: the preset's)")
     parser.add_argument("overrides", nargs="*", help="refiner overrides, e.g. lr=0.01 (after --)")
     args = parser.parse_args(argv)
     configure_process(1, "keep")
     print_machine()
 
-    dataset = load_dataset(OmegaConf.structured(SyntheticUAVConfig(preset=args.preset, seed=args.seed)))
+    world = {} if args.surface_roughness is None else {"surface_roughness": args.surface_roughness}
+    dataset = load_dataset(OmegaConf.structured(SyntheticUAVConfig(preset=args.preset, seed=args.seed, **world)))
     registry = get_plugin_system().registry
     renderer = registry.create("renderer", OmegaConf.create({"name": "compiled"}))
     refiner = registry.create("refiner", OmegaConf.merge(OmegaConf.create({"name": "laplacian"}),
                                                           OmegaConf.create(refiner_overrides(args.overrides))))
     queries = sorted(dataset.queries, key=lambda view: view.name)[:: args.every]
-    print(f"{args.preset} seed {args.seed}: {len(queries)} queries, refined from the true pose")
+    roughness = preset_params(args.preset, seed=args.seed, **world).surface_roughness
+    print(f"{args.preset} seed {args.seed} (surface roughness {roughness} m): {len(queries)} queries, refined from the true pose")
     print(f"{'map':28s} {'median rot (deg)':>16s} {'median centre (m)':>17s} {'@(0.1 deg, 0.2 m)':>18s}")
-    for name, scene in degraded_maps(args.preset, args.seed).items():
+    for name, scene in degraded_maps(args.preset, args.seed, **world).items():
         errors = []
         for view in queries:
             result = refiner.refine(view.load_image(), view.camera, view.cam_from_world.clone(), scene, renderer)

@@ -19,7 +19,7 @@ from lsgsfw.data.synthetic_uav.degrade import flag_challenging, photometric_vari
 from lsgsfw.data.synthetic_uav.flight import camera_centres, flight_camera, plan_flight
 from lsgsfw.data.synthetic_uav.generate import META_FILE, plan_scenes
 from lsgsfw.data.synthetic_uav.loader import dataset_dir
-from lsgsfw.geometry import camera_center, rotation_error_deg
+from lsgsfw.geometry import camera_center, quat_to_rotmat, rotation_error_deg
 from lsgsfw.io.ply import read_ply
 from lsgsfw.testing import MockRenderer
 
@@ -79,6 +79,23 @@ def test_surfaces_carry_texture_at_gaussian_scale():
     order = np.lexsort((xy[:, 0], np.round(xy[:, 1] / city.spacing)))  # rows of the jittered grid
     neighbour_diff = np.abs(np.diff(colours[order], axis=0)).mean() * 0.2821
     assert neighbour_diff > 0.02
+
+
+def test_surface_gaussians_sit_off_their_surfaces_by_the_roughness():
+    """Roughness moves each splat along its own normal, by about ``surface_roughness``, and changes
+    nothing else: the world without it has the same layout, orientations and colours."""
+    smooth = plan_scenes(preset_params("tiny", surface_roughness=0.0)).city
+    rough = plan_scenes(preset_params("tiny", surface_roughness=0.05)).city
+    normals = quat_to_rotmat(smooth.scene.quats.double())[:, :, 2]  # [N, 3]
+    offsets = (rough.scene.means - smooth.scene.means).double()  # [N, 3]
+    along = (offsets * normals).sum(-1)  # [N]
+    assert torch.allclose(offsets, along[:, None] * normals, atol=1e-5)
+    assert 0.045 < float(along.std()) < 0.055 and abs(float(along.mean())) < 0.005
+    assert torch.equal(rough.scene.quats, smooth.scene.quats) and torch.equal(rough.scene.sh, smooth.scene.sh)
+    ground = smooth.labels == LABEL_GROUND
+    assert float(smooth.scene.means[ground, 2].std()) < 1e-6  # tiny has flat ground: coplanar without roughness
+    with pytest.raises(ValueError, match="surface_roughness"):
+        preset_params("tiny", surface_roughness=-0.01).validate()
 
 
 def test_flight_overlaps_and_clears_the_buildings():

@@ -656,4 +656,8 @@ def build_city(params: SyntheticUAVParams, bounds: tuple[float, float, float, fl
     if params.terrain_amplitude > 0:
         surfels.means[:, 2] += terrain_height(surfels.means[:, 0], surfels.means[:, 1], params)
     colours = shade(surfels, layout, sun_direction(params))
+    # After shading (the colours are those of the smooth surfaces) and from the end of the city's
+    # stream (the layout is that of a world without roughness).
+    if params.surface_roughness > 0:
+        surfels.means += rng.normal(0.0, params.surface_roughness, (len(surfels.means), 1)) * surfels.frames[:, :, 2]
     return City(surfels_to_scene(surfels, colours), surfels.labels, layout, spacing)

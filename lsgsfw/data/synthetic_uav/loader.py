@@ -21,7 +21,7 @@ from .generate import META_FILE, generate_synthetic_uav
 from .presets import GENERATOR_VERSION, SyntheticUAVParams, preset_params
 
 # SyntheticUAVConfig fields that override the preset's parameters of the same name.
-OVERRIDE_FIELDS = ("num_gaussians", "image_width", "image_height", "num_frames", "pattern", "altitude", "tilt_deg")
+OVERRIDE_FIELDS = ("num_gaussians", "image_width", "image_height", "num_frames", "pattern", "altitude", "tilt_deg", "surface_roughness")
 
 
 def _get(cfg: Any, key: str, default: Any = None) -> Any:

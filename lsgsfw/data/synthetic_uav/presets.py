@@ -71,6 +71,13 @@ class SyntheticUAVParams:
     query_every: int = 3
     query_offset: int = 0
 
+    # --- the ground-truth world ---
+    # Each surface Gaussian sits this far (std, metres) off its surface, along the normal. Real
+    # surfaces are not exact planes; overlapping coplanar splats would composite in an order set by
+    # the camera's attitude, shifting the rendered texture by a fraction of a pixel with the pose (a
+    # shift no photo has, which any position noise in the map turns into a pose bias).
+    surface_roughness: float = 0.02
+
     # --- map degradation (what a real reconstruction gets wrong) ---
     drop_fraction: float = 0.05  # Gaussians missing everywhere
     num_bad_regions: int = 4  # poorly reconstructed discs on the ground
@@ -116,6 +123,7 @@ class SyntheticUAVParams:
             (self.num_frames >= 2 * self.query_every, "num_frames must leave database frames around the queries"),
             (self.pattern in ("lawnmower", "orbit"), f"pattern must be 'lawnmower' or 'orbit', got {self.pattern!r}"),
             (self.num_strips >= 1, "num_strips must be >= 1"),
+            (self.surface_roughness >= 0.0 and self.position_noise >= 0.0, "surface_roughness and position_noise must be >= 0"),
             (0.0 <= self.tilt_deg < 60.0, "tilt_deg must be in [0, 60)"),
             (self.odd_strip_tilt_deg < 60.0, "odd_strip_tilt_deg must be < 60"),
             (0.0 <= self.terrain_amplitude < 0.5 * self.altitude and self.terrain_wavelength > 0, "terrain_amplitude must be in [0, altitude / 2)"),
