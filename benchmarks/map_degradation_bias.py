@@ -64,7 +64,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--preset", default="survey_city_low", choices=sorted(SURVEY_PRESETS))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--every", type=int, default=2, help="refine every n-th query")
-    parser.add_argument("--surface-roughness", type=float, default=None, help="the world's roughness (default: the preset's)")
+    parser.add_argument("--surface-roughness", type=float, default=None, help="the world's roughness in Gaussian spacings (default: the preset's)")
     parser.add_argument("overrides", nargs="*", help="refiner overrides, e.g. lr=0.01 (after --)")
     args = parser.parse_args(argv)
     configure_process(1, "keep")
@@ -78,7 +78,7 @@ def main(argv: list[str]) -> int:
                                                           OmegaConf.create(refiner_overrides(args.overrides))))
     queries = sorted(dataset.queries, key=lambda view: view.name)[:: args.every]
     roughness = preset_params(args.preset, seed=args.seed, **world).surface_roughness
-    print(f"{args.preset} seed {args.seed} (surface roughness {roughness} m): {len(queries)} queries, refined from the true pose")
+    print(f"{args.preset} seed {args.seed} (surface roughness {roughness} x the spacing): {len(queries)} queries, refined from the true pose")
     print(f"{'map':28s} {'median rot (deg)':>16s} {'median centre (m)':>17s} {'@(0.1 deg, 0.2 m)':>18s}")
     for name, scene in degraded_maps(args.preset, args.seed, **world).items():
         errors = []

@@ -135,7 +135,7 @@ class SyntheticUAVConfig(DatasetConfig):
     pattern: Optional[str] = choice(None, ("lawnmower", "orbit"))
     altitude: Optional[float] = None  # metres above ground
     tilt_deg: Optional[float] = None  # 0: nadir
-    surface_roughness: Optional[float] = None  # metres off the surfaces (0: coplanar splats)
+    surface_roughness: Optional[float] = None  # offsets off the surfaces, in Gaussian spacings (0: coplanar splats)
 
 
 @dataclass

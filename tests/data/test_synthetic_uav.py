@@ -82,20 +82,40 @@ def test_surfaces_carry_texture_at_gaussian_scale():
 
 
 def test_surface_gaussians_sit_off_their_surfaces_by_the_roughness():
-    """Roughness moves each splat along its own normal, by about ``surface_roughness``, and changes
-    nothing else: the world without it has the same layout, orientations and colours."""
+    """Roughness moves each splat along its own normal, by about ``surface_roughness`` spacings, and
+    changes nothing else: the world without it has the same layout, orientations and colours."""
     smooth = plan_scenes(preset_params("tiny", surface_roughness=0.0)).city
     rough = plan_scenes(preset_params("tiny", surface_roughness=0.05)).city
+    expected = 0.05 * smooth.spacing
     normals = quat_to_rotmat(smooth.scene.quats.double())[:, :, 2]  # [N, 3]
     offsets = (rough.scene.means - smooth.scene.means).double()  # [N, 3]
     along = (offsets * normals).sum(-1)  # [N]
     assert torch.allclose(offsets, along[:, None] * normals, atol=1e-5)
-    assert 0.045 < float(along.std()) < 0.055 and abs(float(along.mean())) < 0.005
+    assert 0.9 * expected < float(along.std()) < 1.1 * expected and abs(float(along.mean())) < 0.1 * expected
     assert torch.equal(rough.scene.quats, smooth.scene.quats) and torch.equal(rough.scene.sh, smooth.scene.sh)
     ground = smooth.labels == LABEL_GROUND
     assert float(smooth.scene.means[ground, 2].std()) < 1e-6  # tiny has flat ground: coplanar without roughness
     with pytest.raises(ValueError, match="surface_roughness"):
         preset_params("tiny", surface_roughness=-0.01).validate()
+
+
+def test_with_roughness_a_small_tilt_does_not_reorder_overlapping_ground_splats():
+    """Why the world has roughness: neighbouring ground splats overlap, and the nearer one is drawn in
+    front. Without roughness which one is nearer flips with a tilt of the camera by +-0.7 deg (the
+    photo's texture moves with the attitude); with the default roughness the order stays for most pairs."""
+    flipped = {}
+    default = preset_params("tiny").surface_roughness
+    for roughness in (0.0, default):
+        city = plan_scenes(preset_params("tiny", surface_roughness=roughness)).city
+        ground = city.scene.means[torch.from_numpy(city.labels == LABEL_GROUND)].double().numpy()
+        order = np.lexsort((ground[:, 0], np.round(ground[:, 1] / city.spacing)))  # rows of the jittered grid
+        step = np.diff(ground[order], axis=0)  # [n - 1, 3] to the next splat along x
+        step = step[(step[:, 0] > 0) & (step[:, 0] < 2 * city.spacing)]  # neighbours in the same row
+        tilt = math.radians(0.7)
+        # depth along the view direction of a camera looking down, tilted by +-tilt about the y axis
+        nearer = [np.sign(step[:, 0] * math.sin(sign * tilt) - step[:, 2] * math.cos(tilt)) for sign in (1, -1)]
+        flipped[roughness] = float(np.mean(nearer[0] != nearer[1]))
+    assert flipped[0.0] > 0.9 and flipped[default] < 0.2, flipped
 
 
 def test_flight_overlaps_and_clears_the_buildings():

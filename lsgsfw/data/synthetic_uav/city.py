@@ -659,5 +659,6 @@ def build_city(params: SyntheticUAVParams, bounds: tuple[float, float, float, fl
     # After shading (the colours are those of the smooth surfaces) and from the end of the city's
     # stream (the layout is that of a world without roughness).
     if params.surface_roughness > 0:
-        surfels.means += rng.normal(0.0, params.surface_roughness, (len(surfels.means), 1)) * surfels.frames[:, :, 2]
+        offsets = rng.normal(0.0, params.surface_roughness * spacing, (len(surfels.means), 1))  # [n, 1]
+        surfels.means += offsets * surfels.frames[:, :, 2]
     return City(surfels_to_scene(surfels, colours), surfels.labels, layout, spacing)

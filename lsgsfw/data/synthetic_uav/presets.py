@@ -72,11 +72,12 @@ class SyntheticUAVParams:
     query_offset: int = 0
 
     # --- the ground-truth world ---
-    # Each surface Gaussian sits this far (std, metres) off its surface, along the normal. Real
-    # surfaces are not exact planes; overlapping coplanar splats would composite in an order set by
-    # the camera's attitude, shifting the rendered texture by a fraction of a pixel with the pose (a
-    # shift no photo has, which any position noise in the map turns into a pose bias).
-    surface_roughness: float = 0.02
+    # Each surface Gaussian sits this far off its surface along the normal (std, in units of the
+    # Gaussian spacing: an attitude change moves the depths of neighbours apart in proportion to it).
+    # Real surfaces are not exact planes; overlapping coplanar splats would composite in an order set
+    # by the camera's attitude, shifting the rendered texture by a fraction of a pixel with the pose
+    # (a shift no photo has, which any position noise in the map turns into a pose bias).
+    surface_roughness: float = 0.1
 
     # --- map degradation (what a real reconstruction gets wrong) ---
     drop_fraction: float = 0.05  # Gaussians missing everywhere
