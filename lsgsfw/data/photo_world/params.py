@@ -60,10 +60,15 @@ class PhotoWorldParams:
         return dataclasses.asdict(self)
 
 
+#: parameters of the Gaussian world only: the photo world neither reads them nor changes with them
+GAUSSIAN_WORLD_ONLY = ("surface_roughness",)
+
+
 def photo_cache_hash(params: SyntheticUAVParams, photo: PhotoWorldParams) -> str:
     """12 hex digits identifying a photo world: layout parameters, photo parameters, both versions."""
+    layout = {key: value for key, value in params.to_dict().items() if key not in GAUSSIAN_WORLD_ONLY}
     payload = json.dumps(
-        {"params": params.to_dict(), "photo": photo.to_dict(), "version": GENERATOR_VERSION, "photo_version": PHOTO_WORLD_VERSION},
+        {"params": layout, "photo": photo.to_dict(), "version": GENERATOR_VERSION, "photo_version": PHOTO_WORLD_VERSION},
         sort_keys=True,
     )
     return hashlib.sha256(payload.encode()).hexdigest()[:12]

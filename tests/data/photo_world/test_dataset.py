@@ -160,3 +160,15 @@ def test_the_real_fit_makes_the_map(tmp_path):
     assert dataset.map_path.name == "map.ply" and (dataset.map_path.parent / "fit_summary.json").is_file()
     assert len(dataset.load_scene()) > 100
     assert any(v.metadata["challenging"] for v in dataset.queries)
+
+
+def test_the_photo_worlds_cache_key_ignores_what_only_the_gaussian_world_reads():
+    """The photo world draws its layout, not the Gaussians: the Gaussian world's surface roughness
+    must not invalidate a cached photo world (and its fitted map), a layout parameter must."""
+    from lsgsfw.data.photo_world.params import PhotoWorldParams, photo_cache_hash
+    from lsgsfw.data.synthetic_uav.presets import preset_params
+
+    photo = PhotoWorldParams()
+    smooth, rough = preset_params("tiny", surface_roughness=0.0), preset_params("tiny", surface_roughness=0.3)
+    assert photo_cache_hash(smooth, photo) == photo_cache_hash(rough, photo)
+    assert photo_cache_hash(smooth, photo) != photo_cache_hash(preset_params("tiny", surface_roughness=0.0, seed=1), photo)
