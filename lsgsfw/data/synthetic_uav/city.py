@@ -4,7 +4,9 @@
 equipment, trees and cars inside a rectangle; :func:`build_city` covers every surface with
 small flat Gaussians at one common spacing (chosen so that the total is about
 ``params.num_gaussians``), colours them with the procedural textures of :mod:`.textures`, and bakes
-sun shading and cast shadows into the colours (the scene has SH degree 0).
+sun shading and cast shadows into the colours (the scene has SH degree 0), then lifts each
+Gaussian off its surface by ``params.surface_roughness`` spacings (std, along the normal): exactly
+coplanar overlapping splats would be composited in an order set by the camera's attitude.
 """
 
 from __future__ import annotations
