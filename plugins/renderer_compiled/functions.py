@@ -163,9 +163,10 @@ class RenderGaussians(torch.autograd.Function):
         tile_start, listed_pair = bin_pairs(proj.means2d, proj.conics, proj.opacities, proj.depths, proj.extents,
                                             proj.pose_index, pose_np.shape[0], view)
         real = _NUMPY_DTYPE[dtype]
+        records = np.empty((proj.depths.shape[0], rk.FRAGMENT), real)
+        rk.pair_records(proj.means2d, proj.conics, proj.opacities, proj.colors, proj.depths, records)
         fragments = np.empty((listed_pair.shape[0], rk.FRAGMENT), real)
-        rk.pack_fragments(listed_pair, proj.means2d, proj.conics, proj.opacities, proj.colors, proj.depths,
-                          rk.row_reach(proj.conics, proj.opacities), fragments)
+        rk.pack_fragments(listed_pair, records, fragments)
         bg = _np(background).astype(real)
         tiles_x, tiles_y = view.tiles
         B, H, W = pose_np.shape[0], view.height, view.width

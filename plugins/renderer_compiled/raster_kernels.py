@@ -172,18 +172,32 @@ FRAGMENT = 12  # per listed entry: mean x, y, conic a, b, c, opacity, colour r, 
 
 
 @njit(cache=True, parallel=True)
-def pack_fragments(listed_pair, means2d, conics, opac2d, colors, depths, reach, fragments):
-    """``fragments [R, FRAGMENT]`` (the compositing dtype): the screen-space values of each listed entry's
-    pair, copied in list order, so that the compositing loops read them sequentially (one record,
-    not six scattered arrays, per fragment). The row reach (:func:`row_reach`) is rounded up by
-    ``1e-5`` relative: visiting a row more is harmless (the alpha test decides), one less is not."""
+def pair_records(means2d, conics, opac2d, colors, depths, records):
+    """``records [M, FRAGMENT]`` (the compositing dtype): each pair's screen-space values in one row, in
+    the layout of a fragment, so that :func:`pack_fragments` gathers one record (one or two cache
+    lines) per listed entry, not one line from each of six arrays. The row reach, half the height
+    ``sqrt(2 a limit / (a c - b^2))`` of the ellipse ``sigma <= limit`` (``limit = log(255 o)`` widened
+    by ``LIMIT_SLACK``: alpha >= 1/255 inside), is rounded up by ``1e-5`` relative: visiting a row
+    more is harmless (the alpha test decides), one less is not."""
+    for i in prange(means2d.shape[0]):
+        a, b, c = conics[i, 0], conics[i, 1], conics[i, 2]
+        limit = math.log(255.0 * opac2d[i]) + LIMIT_SLACK
+        reach = math.sqrt(max(2.0 * a * limit / (a * c - b * b), 0.0))
+        records[i, 0], records[i, 1] = means2d[i, 0], means2d[i, 1]
+        records[i, 2], records[i, 3], records[i, 4] = a, b, c
+        records[i, 5], records[i, 6], records[i, 7] = opac2d[i], colors[i, 0], colors[i, 1]
+        records[i, 8], records[i, 9] = colors[i, 2], depths[i]
+        records[i, 10], records[i, 11] = reach * (1.0 + 1e-5), 0.0
+
+
+@njit(cache=True, parallel=True)
+def pack_fragments(listed_pair, records, fragments):
+    """``fragments [R, FRAGMENT]``: the record (:func:`pair_records`) of each listed entry's pair, in
+    list order, so that the compositing loops read them sequentially."""
     for r in prange(listed_pair.shape[0]):
         i = listed_pair[r]
-        fragments[r, 0], fragments[r, 1] = means2d[i, 0], means2d[i, 1]
-        fragments[r, 2], fragments[r, 3], fragments[r, 4] = conics[i, 0], conics[i, 1], conics[i, 2]
-        fragments[r, 5], fragments[r, 6], fragments[r, 7] = opac2d[i], colors[i, 0], colors[i, 1]
-        fragments[r, 8], fragments[r, 9] = colors[i, 2], depths[i]
-        fragments[r, 10], fragments[r, 11] = reach[i] * (1.0 + 1e-5), 0.0
+        for col in range(FRAGMENT):
+            fragments[r, col] = records[i, col]
 
 
 @njit(cache=True, inline="always", fastmath={"contract"})
@@ -222,14 +236,6 @@ def _exp_neg(sigma, real):
     p = p * p
     p = p * p
     return p * p
-
-
-def row_reach(conics: np.ndarray, opac2d: np.ndarray) -> np.ndarray:
-    """``[M]`` float64: half the height ``sqrt(2 a limit / (a c - b^2))`` of each pair's ellipse
-    ``sigma <= limit`` (``limit = log(255 o)`` widened by ``LIMIT_SLACK``: alpha >= 1/255 inside)."""
-    a, b, c = conics[:, 0], conics[:, 1], conics[:, 2]
-    limit = np.log(255.0 * opac2d) + LIMIT_SLACK
-    return np.sqrt(np.maximum(2.0 * a * limit / (a * c - b * b), 0.0))
 
 
 @njit(cache=True, inline="always")
