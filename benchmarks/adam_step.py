@@ -55,6 +55,8 @@ def main() -> int:
     parser.add_argument("--sh-degree", type=int, default=3, choices=(0, 1, 2, 3))
     parser.add_argument("--repeats", type=int, default=30)
     args = parser.parse_args()
+    if args.gaussians < 1 or args.repeats < 1:
+        parser.error("--gaussians and --repeats must be >= 1")
     torch.set_num_threads(1)
     print_machine()
     shapes = parameter_shapes(args.gaussians, args.sh_degree)

@@ -67,6 +67,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--surface-roughness", type=float, default=None, help="the world's roughness in Gaussian spacings (default: the preset's)")
     parser.add_argument("overrides", nargs="*", help="refiner overrides, e.g. lr=0.01 (after --)")
     args = parser.parse_args(argv)
+    if args.surface_roughness is not None and args.surface_roughness < 0:
+        parser.error(f"--surface-roughness must be >= 0, got {args.surface_roughness}")
     configure_process(1, "keep")
     print_machine()
 

@@ -25,8 +25,9 @@ def exponential_lr(start: float, end: float, progress: float) -> float:
 
 def fast_adam(groups: list[dict]) -> torch.optim.Adam:
     """Adam as one fused kernel per tensor where torch has one for these tensors (on the CPU since torch
-    2.4: 4.2 against 25.9 ms per step for 100k Gaussians of SH degree 3, one thread), else the
-    multi-tensor version (11.1 ms); the same update as the plain loop up to rounding."""
+    2.4), else the multi-tensor version; the same update as the plain loop up to rounding. One step on
+    100k Gaussians of SH degree 3, one thread: 3.9 / 14.0 / 38.8 ms fused / multi-tensor / plain
+    (``benchmarks/adam_step.py``)."""
     try:
         return torch.optim.Adam(groups, lr=0.0, eps=ADAM_EPS, fused=True)
     except RuntimeError:  # fused=True is refused for these tensors' device or dtype

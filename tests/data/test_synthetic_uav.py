@@ -69,14 +69,18 @@ def test_gaussian_count_follows_the_parameter(count):
     assert (scene.scales > 0).all() and ((scene.opacities > 0) & (scene.opacities <= 1)).all()
 
 
+def ground_rows_order(means: np.ndarray, spacing: float) -> np.ndarray:
+    """Order of ground Gaussians ``means [n, 3]`` row by row of the jittered grid, along x in a row."""
+    return np.lexsort((means[:, 0], np.round(means[:, 1] / spacing)))
+
+
 def test_surfaces_carry_texture_at_gaussian_scale():
     """Neighbouring ground splats differ in colour: the photometric loss has something to hold on to."""
     scenes = plan_scenes(preset_params("tiny"))
     city = scenes.city
     ground = city.labels == LABEL_GROUND
     colours = city.scene.sh[ground, 0].numpy()
-    xy = city.scene.means[ground, :2].numpy()
-    order = np.lexsort((xy[:, 0], np.round(xy[:, 1] / city.spacing)))  # rows of the jittered grid
+    order = ground_rows_order(city.scene.means[ground].numpy(), city.spacing)
     neighbour_diff = np.abs(np.diff(colours[order], axis=0)).mean() * 0.2821
     assert neighbour_diff > 0.02
 
@@ -108,8 +112,7 @@ def test_with_roughness_a_small_tilt_does_not_reorder_overlapping_ground_splats(
     for roughness in (0.0, default):
         city = plan_scenes(preset_params("tiny", surface_roughness=roughness)).city
         ground = city.scene.means[torch.from_numpy(city.labels == LABEL_GROUND)].double().numpy()
-        order = np.lexsort((ground[:, 0], np.round(ground[:, 1] / city.spacing)))  # rows of the jittered grid
-        step = np.diff(ground[order], axis=0)  # [n - 1, 3] to the next splat along x
+        step = np.diff(ground[ground_rows_order(ground, city.spacing)], axis=0)  # [n - 1, 3] to the next splat along x
         step = step[(step[:, 0] > 0) & (step[:, 0] < 2 * city.spacing)]  # neighbours in the same row
         tilt = math.radians(0.7)
         # depth along the view direction of a camera looking down, tilted by +-tilt about the y axis

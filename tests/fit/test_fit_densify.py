@@ -64,7 +64,6 @@ class TestGaussianOptimizer:
         assert torch.equal(after[:2], before[[0, 2]]) and bool((after[2] == 0).all())
         assert optimizer.adam.param_groups[0]["params"][0] is optimizer.params.means
 
-
     def test_fast_adam_steps_as_the_plain_loop(self):
         """Fused (or multi-tensor) Adam: the plain implementation's update over a few steps, with a
         learning rate that changes between them, as the means' does."""
