@@ -47,11 +47,17 @@ class LaplacianRefinerConfig:
     # the pixels of the loss and how they are compared: a name (refiner.mask=none) or the node of the
     # config group refiner/mask (laplacian | none | alpha_valid | authors_variance, see masks/)
     mask: Any = "laplacian"
-    # how a pixel's residual enters the loss: l1 (the paper) or log_l1 (L1 for small residuals, a falling
-    # pull beyond residual_scale x the median residual of the level's first render; residual_loss.py)
     # with a standardising mask: 0 standardises over the whole mask; k > 0 over each k x k neighbourhood
     # (odd), which also absorbs a map's local colour and contrast errors
     standardize_window: int = 0
+    # the neighbourhood's std is at least this share of the image's std over the mask (per channel): flat
+    # neighbourhoods stay flat instead of amplified noise, and a brighter or darker image standardises alike
+    standardize_floor: float = 0.3
+    # the pyramid levels that standardise per neighbourhood: all, or the finest only (the coarser ones
+    # standardise over the whole mask: the local standardisation's basin of convergence is narrower)
+    standardize_window_levels: str = "all"
+    # how a pixel's residual enters the loss: l1 (the paper) or log_l1 (L1 for small residuals, a falling
+    # pull beyond residual_scale x the median residual of the level's first render; residual_loss.py)
     residual_loss: str = "l1"
     residual_scale: float = 3.0
     # weight of the term against the database photos the pipeline hands over (pipeline.refine_photos

@@ -47,16 +47,30 @@ def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     return (image - mean) / std
 
 
-def standardize_locally(image: torch.Tensor, weights: torch.Tensor, window: int, floor: float = 0.02) -> torch.Tensor:
-    """``image`` ``[h, w, 3]`` minus its weighted mean over each ``window`` x ``window`` neighbourhood,
-    over the weighted std there (at least ``floor``, so flat neighbourhoods are not amplified noise)."""
-    w = (weights > 0).to(image.dtype)[None, None]  # [1, 1, h, w]
-    x = image.permute(2, 0, 1)[None]  # [1, 3, h, w]
-    box = lambda t: F.avg_pool2d(t, window, stride=1, padding=window // 2, count_include_pad=False)  # noqa: E731
-    count = box(w).clamp_min(1e-6)
-    mean = box(w * x) / count
-    var = (box(w * x * x) / count - mean * mean).clamp_min(0.0)
-    return ((x - mean) / (var + floor * floor).sqrt())[0].permute(1, 2, 0)
+def box_mean(values: torch.Tensor, window: int) -> torch.Tensor:
+    """The mean of ``values`` ``[c, h, w]`` over each ``window`` x ``window`` neighbourhood within the
+    image, as two 1-D passes (the 2-D box's cost grows with ``window^2``, these with ``window``)."""
+    pad = window // 2
+    rows = F.avg_pool2d(values[None], (1, window), stride=1, padding=(0, pad), count_include_pad=False)
+    return F.avg_pool2d(rows, (window, 1), stride=1, padding=(pad, 0), count_include_pad=False)[0]
+
+
+def standardize_locally(image: torch.Tensor, weights: torch.Tensor, window: int, floor: float = 0.3) -> torch.Tensor:
+    """``image`` ``[h, w, 3]`` minus its mean over each ``window`` x ``window`` neighbourhood of the
+    pixels with a weight (``weights`` ``[h, w]``), over the std there; the std is at least ``floor``
+    x the image's std over those pixels, per channel, so that flat neighbourhoods are not amplified
+    noise. Relative, so an image k times as bright is standardised alike (an absolute floor would
+    cut a dark query's neighbourhoods and not the render's)."""
+    kept = (weights > 0).to(image.dtype)  # [h, w]
+    x = image.permute(2, 0, 1)  # [3, h, w]
+    count = kept.sum().clamp_min(1.0)
+    global_mean = (x * kept).sum((1, 2), keepdim=True) / count
+    global_var = (((x - global_mean) ** 2) * kept).sum((1, 2), keepdim=True) / count
+    boxed = box_mean(torch.cat([kept[None], x * kept, x * x * kept]), window)  # [7, h, w]
+    share = boxed[:1].clamp_min(1e-6)
+    mean, mean_sq = boxed[1:4] / share, boxed[4:] / share
+    var = (mean_sq - mean * mean).clamp_min(0.0)
+    return ((x - mean) / (var + floor * floor * global_var + 1e-12).sqrt()).permute(1, 2, 0)  # 1e-12: a flat image's sqrt stays differentiable
 
 
 @dataclass
@@ -75,6 +89,7 @@ class LevelStart:
     weights: PixelWeights
     query: torch.Tensor  # [h, w, 3], standardised when the mask says so
     info: dict[str, Any]
+    window: int = 0  # the neighbourhood of the level's standardisation (0: the whole mask)
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
     # the weights gathered for the compiled loss (standardized_l1.py), where it computes this level's loss
     pixels: MaskedPixels | None = None
@@ -126,6 +141,10 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.residual_loss must be one of {', '.join(RESIDUAL_LOSSES)}, got {self.cfg.residual_loss!r}")
         if self.cfg.standardize_window < 0 or (self.cfg.standardize_window > 0 and self.cfg.standardize_window % 2 == 0):
             raise ValueError(f"refiner.standardize_window must be 0 (whole mask) or an odd size, got {self.cfg.standardize_window}")
+        if self.cfg.standardize_window_levels not in ("all", "finest"):
+            raise ValueError(f"refiner.standardize_window_levels must be 'all' or 'finest', got {self.cfg.standardize_window_levels!r}")
+        if not self.cfg.standardize_floor >= 0:
+            raise ValueError(f"refiner.standardize_floor must be >= 0, got {self.cfg.standardize_floor}")
         if not self.cfg.reference_weight >= 0:
             raise ValueError(f"refiner.reference_weight must be >= 0, got {self.cfg.reference_weight}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
@@ -217,7 +236,10 @@ class LaplacianRefiner(Refiner):
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
-        start = LevelStart(weights, self._standardize(query, weights.weights), info)
+        window = self._window(index)
+        start = LevelStart(weights, self._standardize(query, weights.weights, window), info, window)
+        if window:
+            info["standardize_window"] = window
         if self.cfg.residual_loss != "l1":
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
@@ -230,21 +252,28 @@ class LaplacianRefiner(Refiner):
         """Does :mod:`.standardized_l1` compute this level's loss? Only what it implements: plain L1
         of globally standardised images, weights fixed for the level, CPU tensors."""
         cfg = self.cfg
-        return (cfg.compiled_loss and cfg.residual_loss == "l1" and self.mask.standardize and cfg.standardize_window == 0
+        return (cfg.compiled_loss and cfg.residual_loss == "l1" and self.mask.standardize and start.window == 0
                 and start.weights.fixed and query.device.type == "cpu")
 
     def _residual(self, rendered: torch.Tensor, start: LevelStart, weights: torch.Tensor) -> torch.Tensor:
         """Channel-mean |query - render| ``[h, w]`` (both standardised over ``weights`` ``[h, w]`` when the mask says so)."""
-        rendered = self._standardize(rendered, weights)
+        rendered = self._standardize(rendered, weights, start.window)
         return (rendered - start.query).abs().mean(-1)
 
-    def _standardize(self, image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    def _window(self, index: int) -> int:
+        """The standardisation's neighbourhood at pyramid level ``index`` (0: the whole mask): the local
+        one narrows the basin of convergence, so with ``standardize_window_levels=finest`` the coarser
+        levels, which bring the pose into it, standardise globally."""
+        cfg = self.cfg
+        return cfg.standardize_window if cfg.standardize_window_levels == "all" or index == cfg.pyramid_levels - 1 else 0
+
+    def _standardize(self, image: torch.Tensor, weights: torch.Tensor, window: int) -> torch.Tensor:
         """The image as the loss compares it: as it is, standardised over the weights (the mask's
-        ``standardize``), or per neighbourhood (``refiner.standardize_window`` > 0)."""
+        ``standardize``), or per ``window`` x ``window`` neighbourhood (``window`` > 0)."""
         if not self.mask.standardize:
             return image
-        if self.cfg.standardize_window > 0:
-            return standardize_locally(image, weights, self.cfg.standardize_window)
+        if window > 0:
+            return standardize_locally(image, weights, window, self.cfg.standardize_floor)
         return standardize(image, weights)
 
     def _loss(self, rendered: torch.Tensor, start: LevelStart) -> torch.Tensor:
@@ -280,7 +309,7 @@ class LaplacianRefiner(Refiner):
             if total < MIN_OVERLAP * float(weights.sum()):
                 continue
             overlap = overlap / total
-            warps.append((self._standardize(warped, overlap), self._standardize(query, overlap), overlap))
+            warps.append((self._standardize(warped, overlap, start.window), self._standardize(query, overlap, start.window), overlap))
         if not warps:
             return None
         keep = self._consistent_pixels(warps)

@@ -7,14 +7,34 @@ from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.testing import MockRenderer
 from lsgsfw.testing.contracts.refiner import plane_refine_case
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
-from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner, standardize_locally
+from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner, box_mean, standardize_locally
 
 
 def test_an_affine_colour_change_does_not_change_the_result():
     image = torch.rand(20, 24, 3, dtype=torch.float64)
     weights = torch.ones(20, 24, dtype=torch.float64)
     changed = 0.6 * image + torch.tensor([0.1, 0.2, -0.05], dtype=torch.float64)
-    assert torch.allclose(standardize_locally(changed, weights, 7, floor=0.0), standardize_locally(image, weights, 7, floor=0.0), atol=1e-9)
+    for floor in (0.0, 0.3, 2.0):  # the floor is relative to the image's own std: it keeps the invariance
+        assert torch.allclose(standardize_locally(changed, weights, 7, floor), standardize_locally(image, weights, 7, floor), atol=1e-8)
+
+
+def test_the_separable_box_is_the_two_dimensional_one():
+    values = torch.rand(3, 17, 23, dtype=torch.float64)
+    for window in (1, 5, 9):
+        direct = torch.nn.functional.avg_pool2d(values[None], window, stride=1, padding=window // 2, count_include_pad=False)[0]
+        assert torch.allclose(box_mean(values, window), direct, atol=1e-12)
+
+
+def test_the_floor_keeps_a_faint_neighbourhood_faint():
+    """A faint ripple beside strong texture: without a floor it is stretched to unit contrast, with the
+    default floor it stays below the strong texture's."""
+    torch.manual_seed(0)
+    image = torch.full((16, 32, 3), 0.5, dtype=torch.float64)
+    image[:, :16] += 0.3 * torch.rand(16, 16, 1, dtype=torch.float64)
+    image[:, 16:] += 0.003 * torch.rand(16, 16, 1, dtype=torch.float64)
+    weights = torch.ones(16, 32, dtype=torch.float64)
+    stretched, floored = standardize_locally(image, weights, 5, 0.0), standardize_locally(image, weights, 5)
+    assert stretched[2:-2, 20:-2].std() > 0.5 and floored[2:-2, 20:-2].std() < 0.1 * floored[2:-2, 2:12].std()
 
 
 def test_a_flat_image_gives_zeros_not_noise():
