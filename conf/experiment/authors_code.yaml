@@ -29,4 +29,5 @@ refiner:  # src/models/pose_render_optimizer.py, scripts/run_workflow.py default
   pyramid_levels: 1  # render_opt_image_size "original": one level at the query's resolution
   level_split: []
   refine_scale: 1.0
+  standardize_window: 0  # src/utils/loss.py compares the images as they are
   pose_parameters: absolute  # so(3) log of the world-from-camera rotation and the camera centre, scene units

@@ -35,6 +35,7 @@ refiner:
   pyramid_levels: 1  # one level, at the query's resolution
   level_split: []
   refine_scale: 1.0
+  standardize_window: 0  # no neighbourhood standardisation (and with mask.standardize=false none at all)
   pose_parameters: increment  # Eq. rotation_update: R <- exp([phi]x) R, about the camera centre
   rotation_pivot: camera
   translation_scale: none  # translation in scene units (released: so does the released code)

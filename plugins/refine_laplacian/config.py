@@ -48,14 +48,15 @@ class LaplacianRefinerConfig:
     # config group refiner/mask (laplacian | none | alpha_valid | authors_variance, see masks/)
     mask: Any = "laplacian"
     # with a standardising mask: 0 standardises over the whole mask; k > 0 over each k x k neighbourhood
-    # (odd), which also absorbs a map's local colour and contrast errors
-    standardize_window: int = 0
+    # (odd), which also absorbs a query's and a map's local colour and contrast changes (local_standardize.py;
+    # 9 chosen on the survey dev seeds, README)
+    standardize_window: int = 9
     # the neighbourhood's std is at least this share of the image's std over the mask (per channel): flat
     # neighbourhoods stay flat instead of amplified noise, and a brighter or darker image standardises alike
     standardize_floor: float = 0.3
     # the pyramid levels that standardise per neighbourhood: all, or the finest only (the coarser ones
     # standardise over the whole mask: the local standardisation's basin of convergence is narrower)
-    standardize_window_levels: str = "all"
+    standardize_window_levels: str = "finest"
     # how a pixel's residual enters the loss: l1 (the paper) or log_l1 (L1 for small residuals, a falling
     # pull beyond residual_scale x the median residual of the level's first render; residual_loss.py)
     residual_loss: str = "l1"

@@ -36,6 +36,7 @@ from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
 from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
+from .local_standardize import standardize_locally
 from .standardized_l1 import STD_EPS, MaskedPixels
 
 
@@ -45,32 +46,6 @@ def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     mean = (image * w).sum((0, 1))
     std = (((image - mean) ** 2) * w).sum((0, 1)).add(STD_EPS).sqrt()
     return (image - mean) / std
-
-
-def box_mean(values: torch.Tensor, window: int) -> torch.Tensor:
-    """The mean of ``values`` ``[c, h, w]`` over each ``window`` x ``window`` neighbourhood within the
-    image, as two 1-D passes (the 2-D box's cost grows with ``window^2``, these with ``window``)."""
-    pad = window // 2
-    rows = F.avg_pool2d(values[None], (1, window), stride=1, padding=(0, pad), count_include_pad=False)
-    return F.avg_pool2d(rows, (window, 1), stride=1, padding=(pad, 0), count_include_pad=False)[0]
-
-
-def standardize_locally(image: torch.Tensor, weights: torch.Tensor, window: int, floor: float = 0.3) -> torch.Tensor:
-    """``image`` ``[h, w, 3]`` minus its mean over each ``window`` x ``window`` neighbourhood of the
-    pixels with a weight (``weights`` ``[h, w]``), over the std there; the std is at least ``floor``
-    x the image's std over those pixels, per channel, so that flat neighbourhoods are not amplified
-    noise. Relative, so an image k times as bright is standardised alike (an absolute floor would
-    cut a dark query's neighbourhoods and not the render's)."""
-    kept = (weights > 0).to(image.dtype)  # [h, w]
-    x = image.permute(2, 0, 1)  # [3, h, w]
-    count = kept.sum().clamp_min(1.0)
-    global_mean = (x * kept).sum((1, 2), keepdim=True) / count
-    global_var = (((x - global_mean) ** 2) * kept).sum((1, 2), keepdim=True) / count
-    boxed = box_mean(torch.cat([kept[None], x * kept, x * x * kept]), window)  # [7, h, w]
-    share = boxed[:1].clamp_min(1e-6)
-    mean, mean_sq = boxed[1:4] / share, boxed[4:] / share
-    var = (mean_sq - mean * mean).clamp_min(0.0)
-    return ((x - mean) / (var + floor * floor * global_var + 1e-12).sqrt()).permute(1, 2, 0)  # 1e-12: a flat image's sqrt stays differentiable
 
 
 @dataclass

@@ -7,7 +7,8 @@ from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.testing import MockRenderer
 from lsgsfw.testing.contracts.refiner import plane_refine_case
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
-from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner, box_mean, standardize_locally
+from lsgsfw_plugins.refine_laplacian.local_standardize import box_sum, box_sum_torch, standardize_locally
+from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner
 
 
 def test_an_affine_colour_change_does_not_change_the_result():
@@ -18,11 +19,19 @@ def test_an_affine_colour_change_does_not_change_the_result():
         assert torch.allclose(standardize_locally(changed, weights, 7, floor), standardize_locally(image, weights, 7, floor), atol=1e-8)
 
 
-def test_the_separable_box_is_the_two_dimensional_one():
+def test_the_running_sums_give_the_box_sums():
     values = torch.rand(3, 17, 23, dtype=torch.float64)
-    for window in (1, 5, 9):
-        direct = torch.nn.functional.avg_pool2d(values[None], window, stride=1, padding=window // 2, count_include_pad=False)[0]
-        assert torch.allclose(box_mean(values, window), direct, atol=1e-12)
+    for window in (1, 5, 9, 41):
+        reach = window // 2
+        direct = torch.stack([torch.stack([values[:, max(0, i - reach): i + reach + 1, max(0, j - reach): j + reach + 1].sum((1, 2))
+                                           for j in range(23)], -1) for i in range(17)], -2)
+        assert torch.allclose(box_sum(values, window), direct, atol=1e-12)
+
+
+def test_the_box_sums_gradient_is_the_box_sum_and_the_torch_path_agrees():
+    values = torch.rand(2, 9, 11, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda v: box_sum(v, 5), (values,))
+    assert torch.allclose(box_sum_torch(values, 5), box_sum(values, 5))
 
 
 def test_the_floor_keeps_a_faint_neighbourhood_faint():
@@ -70,3 +79,16 @@ def test_local_standardisation_copes_with_a_colour_ramp_that_global_does_not():
 def test_the_window_is_zero_or_odd(window):
     with pytest.raises(ValueError, match="refiner.standardize_window"):
         LaplacianRefiner(LaplacianRefinerConfig(standardize_window=window))
+
+
+@pytest.mark.parametrize("levels, expected", [("all", [9, 9]), ("finest", [None, 9])])
+def test_the_levels_that_standardise_locally(levels, expected):
+    case = plane_refine_case()
+    cfg = LaplacianRefinerConfig(iterations=20, pyramid_levels=2, standardize_window=9, standardize_window_levels=levels, mask="alpha_valid")
+    result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert [level.get("standardize_window") for level in result.diagnostics["levels"]] == expected
+
+
+def test_the_window_levels_are_named():
+    with pytest.raises(ValueError, match="standardize_window_levels"):
+        LaplacianRefiner(LaplacianRefinerConfig(standardize_window=9, standardize_window_levels="coarse"))

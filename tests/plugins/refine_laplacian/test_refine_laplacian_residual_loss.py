@@ -50,7 +50,8 @@ def test_log_l1_converges_like_l1_on_a_clean_query():
     """The robust loss is L1 near the optimum: from the ~1 deg start it reaches the true pose as l1 does,
     and the level records the scale it used."""
     case = plane_refine_case()
-    cfg = LaplacianRefinerConfig(iterations=100, residual_loss="log_l1", residual_scale=1.0, early_stopping=False, mask="alpha_valid")
+    cfg = LaplacianRefinerConfig(iterations=100, residual_loss="log_l1", residual_scale=1.0, early_stopping=False, mask="alpha_valid",
+                                 standardize_window=0)  # global standardisation, as l1's own test
     result = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
     assert float(rotation_error_deg(case.init_cam_from_world, case.gt_cam_from_world)) > 1.0
     assert float(rotation_error_deg(result.cam_from_world, case.gt_cam_from_world)) < 0.02

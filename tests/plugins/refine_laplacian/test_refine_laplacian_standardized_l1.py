@@ -79,10 +79,12 @@ def test_the_refiner_uses_it_only_where_it_computes_the_same_loss():
         assert torch.isfinite(torch.as_tensor(result.loss_history)).all()
         return seen
 
-    assert all(gathered())
+    assert all(gathered(standardize_window=0))
+    by_default = gathered()  # 1 coarse iteration, 3 at the finest level, which standardises per neighbourhood
+    assert by_default[0] and not any(by_default[1:])
     assert not any(gathered(compiled_loss=False))
     assert not any(gathered(residual_loss="log_l1"))
-    assert not any(gathered(standardize_window=5))
+    assert not any(gathered(standardize_window=5, standardize_window_levels="all"))
     assert not any(gathered(mask="none"))
     assert not any(gathered(mask={"name": "authors_variance"}))
 
