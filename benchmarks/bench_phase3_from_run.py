@@ -44,6 +44,55 @@ def parse_variant(text: str) -> dict:
     return refiner_overrides([part for part in re.split(r",(?![^\[]*\])", text) if part.strip()])
 
 
+def refine_run(run_dir: Path, variants: list[str], *, limit: int = 0, renderer_names: list[str] | None = None,
+               refiner_defaults: bool = False, map_path: Path | None = None, start_from: str = "phase2",
+               refine_photos: int | None = None, per_query: bool = False):
+    """Refine the recorded Phase-2 (or true) poses of ``run_dir`` with each variant (and renderer):
+    (rows per arm label, the arms, the renderers); a row holds ``rot``, ``ctr``, ``its``, ``s``,
+    ``challenging`` and ``name`` of one query."""
+    cfg = OmegaConf.load(run_dir / "run_config.yaml")
+    refine_photos = refine_photos if refine_photos is not None else cfg.pipeline.get("refine_photos", 0)
+    dataset = load_dataset(cfg.dataset)
+    scene = dataset.load_scene() if map_path is None else read_ply(map_path)
+    registry = get_plugin_system().registry
+    renderers = ({"run config": registry.create("renderer", cfg.renderer)} if renderer_names is None
+                 else {name: registry.create("renderer", OmegaConf.create({"name": name})) for name in renderer_names})
+    views = {view.name: view for view in dataset.queries}
+    starts = {name: pose for name, pose in phase2_poses(run_dir).items() if name in views}
+    if limit:
+        starts = dict(list(starts.items())[: limit])
+    if start_from == "truth":  # a refiner that leaves the true pose shows a biased objective, not a search problem
+        starts = {name: views[name].cam_from_world.clone() for name in starts}
+    print(f"{len(starts)} queries with a Phase-2 pose from {run_dir}; refined from the {'true' if start_from == 'truth' else 'Phase-2'} poses"
+          + (f", {refine_photos} database photos each" if refine_photos else ""))
+
+    arms = []  # (label, refiner, renderer): every variant with every renderer
+    for variant in variants:
+        base = OmegaConf.create({"name": cfg.refiner.name}) if refiner_defaults else cfg.refiner
+        refiner = registry.create("refiner", OmegaConf.merge(base, OmegaConf.create(parse_variant(variant))))
+        for renderer_name, renderer in renderers.items():
+            label = variant or "run config"
+            arms.append((label if len(renderers) == 1 else f"{label}, renderer {renderer_name}", refiner, renderer))
+    rows: dict[str, list[dict]] = {label: [] for label, _, _ in arms}
+    for name, start in starts.items():  # queries outermost: the arms of one query run back to back
+        view = views[name]
+        image = view.load_image()
+        references = nearest_database_views(dataset.database, start, refine_photos)
+        extra = {"references": references} if references else {}
+        for label, refiner, renderer in arms:
+            t0 = time.perf_counter()
+            result = refiner.refine(image, view.camera, start, scene, renderer, **extra)
+            seconds = time.perf_counter() - t0
+            pose = result.cam_from_world.double()
+            rows[label].append({
+                "rot": float(rotation_error_deg(pose, view.cam_from_world)), "ctr": float(center_error(pose, view.cam_from_world)),
+                "its": int(result.pose_history.shape[0]), "s": seconds, "challenging": bool(view.metadata.get("challenging", False)), "name": name,
+            })
+            if per_query:
+                print(f"  {name} [{label}] {rows[label][-1]['rot']:.4f} deg {rows[label][-1]['ctr']:.4f} | {seconds:.1f} s", flush=True)
+    return rows, arms, renderers
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path)
@@ -70,46 +119,10 @@ def main(argv: list[str]) -> int:
     print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} threads), load {load}")
     print("command: python benchmarks/bench_phase3_from_run.py " + " ".join(f"'{a}'" if (" " in a or not a) else a for a in argv))
 
-    refine_photos = args.refine_photos if args.refine_photos is not None else cfg.pipeline.get("refine_photos", 0)
-    dataset = load_dataset(cfg.dataset)
-    scene = dataset.load_scene() if args.map is None else read_ply(args.map)
-    registry = get_plugin_system().registry
-    renderers = ({"run config": registry.create("renderer", cfg.renderer)} if args.renderer is None
-                 else {name: registry.create("renderer", OmegaConf.create({"name": name})) for name in args.renderer})
-    views = {view.name: view for view in dataset.queries}
-    starts = {name: pose for name, pose in phase2_poses(args.run_dir).items() if name in views}
-    if args.limit:
-        starts = dict(list(starts.items())[: args.limit])
-    if args.start == "truth":  # a refiner that leaves the true pose shows a biased objective, not a search problem
-        starts = {name: views[name].cam_from_world.clone() for name in starts}
+    rows, arms, renderers = refine_run(args.run_dir, variants, limit=args.limit, renderer_names=args.renderer,
+                                       refiner_defaults=args.refiner_defaults, map_path=args.map, start_from=args.start,
+                                       refine_photos=args.refine_photos, per_query=args.per_query)
     thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
-    print(f"{len(starts)} queries with a Phase-2 pose from {args.run_dir}; refined from the {'true' if args.start == 'truth' else 'Phase-2'} poses"
-          + (f", {refine_photos} database photos each" if refine_photos else ""))
-
-    arms = []  # (label, refiner, renderer): every variant with every renderer
-    for variant in variants:
-        base = OmegaConf.create({"name": cfg.refiner.name}) if args.refiner_defaults else cfg.refiner
-        refiner = registry.create("refiner", OmegaConf.merge(base, OmegaConf.create(parse_variant(variant))))
-        for renderer_name, renderer in renderers.items():
-            label = variant or "run config"
-            arms.append((label if len(renderers) == 1 else f"{label}, renderer {renderer_name}", refiner, renderer))
-    rows: dict[str, list[dict]] = {label: [] for label, _, _ in arms}
-    for name, start in starts.items():  # queries outermost: the arms of one query run back to back
-        view = views[name]
-        image = view.load_image()
-        references = nearest_database_views(dataset.database, start, refine_photos)
-        extra = {"references": references} if references else {}
-        for label, refiner, renderer in arms:
-            t0 = time.perf_counter()
-            result = refiner.refine(image, view.camera, start, scene, renderer, **extra)
-            seconds = time.perf_counter() - t0
-            pose = result.cam_from_world.double()
-            rows[label].append({
-                "rot": float(rotation_error_deg(pose, view.cam_from_world)), "ctr": float(center_error(pose, view.cam_from_world)),
-                "its": int(result.pose_history.shape[0]), "s": seconds, "challenging": bool(view.metadata.get("challenging", False)),
-            })
-            if args.per_query:
-                print(f"  {name} [{label}] {rows[label][-1]['rot']:.4f} deg {rows[label][-1]['ctr']:.4f} | {seconds:.1f} s", flush=True)
     for label, arm_rows in rows.items():
         print(f"\nvariant [{label}]")
         for subset, chosen in (("all", arm_rows), ("challenging", [r for r in arm_rows if r["challenging"]])):
