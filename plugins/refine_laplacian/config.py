@@ -68,8 +68,8 @@ class LaplacianRefinerConfig:
     # the share of the pixels seen by two or more of those photos that enters the term: those where the
     # photos' warps agree best (where they disagree, the map's depth is wrong there); 1: every pixel
     reference_consistent_share: float = 1.0
-    # the standardised L1 in numba kernels over the masked pixels (standardized_l1.py; the same value and
-    # gradient, 11-14 % less time per iteration on the survey scenes); false: the tensor version
+    # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
+    # neighbourhood; the same value and gradient in less time); false: the tensor version
     compiled_loss: bool = True
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; the mask is chosen anew per level
     # relative share of the iterations per level, coarse to fine (one weight per level; the finest

@@ -12,6 +12,8 @@ zeros beyond the image is its own adjoint, so the backward pass is the same loop
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from numba import njit, prange
@@ -110,3 +112,145 @@ class LocalStandardizer:
 def standardize_locally(image: torch.Tensor, weights: torch.Tensor, window: int, floor: float = 0.3) -> torch.Tensor:
     """``image`` ``[h, w, 3]`` standardised per neighbourhood (:class:`LocalStandardizer`)."""
     return LocalStandardizer(weights, window, floor)(image)
+
+
+# ---------------------------------------------------------------- the level's loss in compiled loops
+# Channel-major loops over contiguous rows without branches (selects), so that they run on SIMD lanes;
+# "reassoc" lets the sums vectorize, no flag drops NaN or inf (they propagate: the refiner stops on them).
+FASTMATH = {"contract", "reassoc", "arcp"}
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _local_forward_kernel(render, kept, share, count, weights, query, window, floor_sq, state, boxed):
+    """Loss of ``render [h, w, 3]`` against the standardised ``query [3, h, w]`` with ``weights [h, w]``
+    (sum 1); ``kept``, ``share [h, w]`` as in :class:`LocalStandardizer`. Writes, for the backward,
+    ``state [6, 3, h, w]`` (float64): y (the image about its kept mean), the neighbourhood mean, the
+    std, the standardised image, the sign of its difference to the query and 1 where the
+    neighbourhood's variance is positive (else 0: clamped). ``boxed [6, h, w]``: scratch."""
+    height, width = kept.shape
+    y, mean, std, out, sign, positive = state[0], state[1], state[2], state[3], state[4], state[5]
+    loss = 0.0
+    for c in range(3):
+        total = 0.0
+        for i in range(height):
+            for j in range(width):
+                value = float(render[i, j, c])
+                y[c, i, j] = value
+                total += kept[i, j] * value
+        centre = total / count
+        squares = 0.0
+        for i in range(height):
+            for j in range(width):
+                value = y[c, i, j] - centre
+                y[c, i, j] = value
+                boxed[c, i, j] = kept[i, j] * value
+                boxed[3 + c, i, j] = kept[i, j] * value * value
+                squares += kept[i, j] * value * value
+        global_floor = floor_sq * squares / count + 1e-12
+        _box_sum_kernel(boxed[c:c + 1].copy(), window // 2, boxed[c:c + 1])
+        _box_sum_kernel(boxed[3 + c:4 + c].copy(), window // 2, boxed[3 + c:4 + c])
+        for i in range(height):
+            for j in range(width):
+                inverse_share = 1.0 / share[i, j]
+                m = boxed[c, i, j] * inverse_share
+                v = boxed[3 + c, i, j] * inverse_share - m * m
+                s = math.sqrt(max(v, 0.0) + global_floor)
+                x = (y[c, i, j] - m) / s
+                mean[c, i, j], std[c, i, j], out[c, i, j] = m, s, x
+                d = x - query[c, i, j]
+                sign[c, i, j] = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+                positive[c, i, j] = 1.0 if v > 0 else 0.0
+                loss += weights[i, j] * abs(d)
+    return loss / 3.0
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _local_backward_kernel(grad, kept, share, count, weights, window, floor_sq, state, boxed, image_grad):
+    """``image_grad [h, w, 3]``: ``dL/d render`` for the incoming gradient ``grad`` of the loss (the
+    formula in :class:`_LocalStandardizedL1`)."""
+    height, width = kept.shape
+    y, mean, std, out, sign, positive = state[0], state[1], state[2], state[3], state[4], state[5]
+    scale = grad / 3.0
+    direct = np.empty((height, width))
+    for c in range(3):
+        through_global = 0.0
+        for i in range(height):
+            for j in range(width):
+                g = weights[i, j] * scale * sign[c, i, j]
+                inverse_std = 1.0 / std[c, i, j]
+                d_var = -0.5 * g * out[c, i, j] * inverse_std * inverse_std  # dL / d(s^2)
+                through_global += d_var
+                d_var_kept = d_var * positive[c, i, j]  # through the neighbourhood's variance, where not clamped
+                inverse_share = 1.0 / share[i, j]
+                boxed[0, i, j] = (-g * inverse_std - 2.0 * mean[c, i, j] * d_var_kept) * inverse_share
+                boxed[1, i, j] = d_var_kept * inverse_share
+                direct[i, j] = g * inverse_std
+        _box_sum_kernel(boxed[0:2].copy(), window // 2, boxed[0:2])
+        d_global = 2.0 * floor_sq * through_global / count
+        total = 0.0
+        for i in range(height):
+            for j in range(width):
+                value = direct[i, j] + kept[i, j] * (boxed[0, i, j] + y[c, i, j] * (2.0 * boxed[1, i, j] + d_global))
+                direct[i, j] = value
+                total += value
+        shift = total / count  # the centring moves every pixel by the kept mean
+        for i in range(height):
+            for j in range(width):
+                image_grad[i, j, c] = direct[i, j] - kept[i, j] * shift
+
+
+class _LocalStandardizedL1(torch.autograd.Function):
+    """``(render [h, w, 3], loss)`` -> the weighted channel-mean L1 between the render standardised as
+    :class:`LocalStandardizer` does and the standardised query. Per channel, with k the kept
+    pixels, n their count per neighbourhood, N in all, B the box sum, y the render about its kept
+    mean: m = B(k y) / n, v = max(B(k y^2) / n - m^2, 0), G = sum(k y^2) / N, s = sqrt(v + f^2 G),
+    out = (y - m) / s. Backward, with g = w sign(out - q) / 3 times the incoming gradient and
+    q = -g out / (2 s^2) (dL / ds^2), q' = q where v > 0: dL/dy = g / s + k B((-g / s - 2 m q') / n)
+    + 2 k y B(q' / n) + 2 f^2 sum(q) k y / N; the centring then subtracts k / N times its image sum."""
+
+    @staticmethod
+    def forward(ctx, render: torch.Tensor, loss: "LocalStandardizedL1") -> torch.Tensor:
+        values = render.detach().contiguous().numpy()
+        loss.generation += 1  # the buffers hold this forward's state until the next one
+        value = _local_forward_kernel(values, loss.kept, loss.share, loss.count, loss.weights, loss.query, loss.window,
+                                      loss.floor_sq, loss.state, loss.boxed)
+        ctx.loss, ctx.generation, ctx.dtype = loss, loss.generation, values.dtype
+        return torch.tensor(value, dtype=render.dtype)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        loss = ctx.loss
+        if ctx.generation != loss.generation:
+            raise RuntimeError("LocalStandardizedL1: backward of an older forward (one backward per loss(), before the next)")
+        _local_backward_kernel(float(grad), loss.kept, loss.share, loss.count, loss.weights, loss.window, loss.floor_sq,
+                               loss.state, loss.boxed, loss.image_grad)
+        return torch.from_numpy(loss.image_grad.astype(ctx.dtype)), None
+
+
+class LocalStandardizedL1:
+    """A pyramid level's loss with neighbourhood standardisation, in compiled loops: the weighted
+    (``weights`` ``[h, w]``, sum 1, fixed for the level) channel-mean L1 between the render
+    standardised per ``window`` x ``window`` neighbourhood (:class:`LocalStandardizer`) and
+    ``standardized_query`` ``[h, w, 3]``; the same value and gradient as the tensor version in
+    about a fifth of its time (``benchmarks/local_standardize.py``). CPU tensors."""
+
+    def __init__(self, weights: torch.Tensor, standardized_query: torch.Tensor, window: int, floor: float) -> None:
+        weights = weights.detach().double()
+        self.weights = weights.contiguous().numpy()
+        self.kept = (weights > 0).double().contiguous().numpy()
+        self.count = max(float(self.kept.sum()), 1.0)
+        share = np.empty((1, *self.kept.shape))
+        _box_sum_kernel(self.kept[None].copy(), window // 2, share)
+        self.share = np.maximum(share[0], 1e-6)
+        self.query = standardized_query.detach().double().permute(2, 0, 1).contiguous().numpy()  # [3, h, w]
+        self.window, self.floor_sq = window, floor * floor
+        height, width = self.kept.shape
+        # buffers reused by every iteration (fresh ones cost page faults): the forward's state, scratch, the gradient
+        self.state, self.boxed = np.empty((6, 3, height, width)), np.empty((6, height, width))
+        self.image_grad = np.empty((height, width, 3))
+        self.generation = 0
+
+    def loss(self, render: torch.Tensor) -> torch.Tensor:
+        """The loss of ``render`` ``[h, w, 3]``: a 0-d tensor, differentiable to ``render`` (its backward
+        before the next call: the two share this object's buffers)."""
+        return _LocalStandardizedL1.apply(render, self)

@@ -36,7 +36,7 @@ from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
 from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
-from .local_standardize import standardize_locally
+from .local_standardize import LocalStandardizedL1, standardize_locally
 from .standardized_l1 import STD_EPS, MaskedPixels
 
 
@@ -67,7 +67,7 @@ class LevelStart:
     window: int = 0  # the neighbourhood of the level's standardisation (0: the whole mask)
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
     # the weights gathered for the compiled loss (standardized_l1.py), where it computes this level's loss
-    pixels: MaskedPixels | None = None
+    pixels: MaskedPixels | LocalStandardizedL1 | None = None
 
 
 @dataclass
@@ -220,14 +220,16 @@ class LaplacianRefiner(Refiner):
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
             info["residual_scale"] = start.residual_scale
         if self._compiled_loss_applies(start, query):
-            start.pixels = MaskedPixels(start.weights.weights, start.query)
+            start.pixels = (MaskedPixels(start.weights.weights, start.query) if window == 0 else
+                            LocalStandardizedL1(start.weights.weights, start.query, window, self.cfg.standardize_floor))
         return start
 
     def _compiled_loss_applies(self, start: LevelStart, query: torch.Tensor) -> bool:
-        """Does :mod:`.standardized_l1` compute this level's loss? Only what it implements: plain L1
-        of globally standardised images, weights fixed for the level, CPU tensors."""
+        """Does a compiled loss compute this level's loss (:mod:`.standardized_l1` with the whole mask's
+        standardisation, :class:`.local_standardize.LocalStandardizedL1` per neighbourhood)? Only what
+        they implement: plain L1 of standardised images, weights fixed for the level, CPU tensors."""
         cfg = self.cfg
-        return (cfg.compiled_loss and cfg.residual_loss == "l1" and self.mask.standardize and start.window == 0
+        return (cfg.compiled_loss and cfg.residual_loss == "l1" and self.mask.standardize
                 and start.weights.fixed and query.device.type == "cpu")
 
     def _residual(self, rendered: torch.Tensor, start: LevelStart, weights: torch.Tensor) -> torch.Tensor:

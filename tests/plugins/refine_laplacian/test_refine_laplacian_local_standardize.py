@@ -1,5 +1,7 @@
 """refiner.standardize_window: query and render standardised per neighbourhood (standardize_locally)."""
 
+import math
+
 import pytest
 import torch
 
@@ -7,7 +9,7 @@ from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.testing import MockRenderer
 from lsgsfw.testing.contracts.refiner import plane_refine_case
 from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
-from lsgsfw_plugins.refine_laplacian.local_standardize import box_sum, box_sum_torch, standardize_locally
+from lsgsfw_plugins.refine_laplacian.local_standardize import LocalStandardizedL1, box_sum, box_sum_torch, standardize_locally
 from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner
 
 
@@ -92,3 +94,31 @@ def test_the_levels_that_standardise_locally(levels, expected):
 def test_the_window_levels_are_named():
     with pytest.raises(ValueError, match="standardize_window_levels"):
         LaplacianRefiner(LaplacianRefinerConfig(standardize_window=9, standardize_window_levels="coarse"))
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_the_compiled_loss_is_the_tensor_loss_in_value_and_gradient(dtype):
+    torch.manual_seed(1)
+    weights = torch.rand(23, 31, dtype=dtype) * (torch.rand(23, 31) > 0.3)
+    weights = weights / weights.sum()
+    query = standardize_locally(torch.rand(23, 31, 3, dtype=dtype), weights, 5)
+    render = torch.rand(23, 31, 3, dtype=dtype, requires_grad=True)
+    tensor_loss = ((standardize_locally(render, weights, 5) - query).abs().mean(-1) * weights).sum()
+    compiled_loss = LocalStandardizedL1(weights, query, 5, 0.3).loss(render)
+    (tensor_grad,), (compiled_grad,) = torch.autograd.grad(tensor_loss, render), torch.autograd.grad(compiled_loss, render)
+    tolerance = 1e-12 if dtype == torch.float64 else 1e-5
+    assert compiled_loss.dtype == dtype and float(compiled_loss.detach()) == pytest.approx(float(tensor_loss.detach()), rel=tolerance)
+    assert torch.allclose(compiled_grad, tensor_grad, atol=tolerance * float(tensor_grad.abs().max()))
+
+
+def test_the_compiled_loss_lets_a_nan_through_and_refuses_a_stale_backward():
+    weights = torch.full((8, 9), 1 / 72, dtype=torch.float64)
+    loss = LocalStandardizedL1(weights, torch.zeros(8, 9, 3, dtype=torch.float64), 3, 0.3)
+    broken = torch.rand(8, 9, 3, dtype=torch.float64)
+    broken[2, 3, 1] = float("nan")
+    assert math.isnan(float(loss.loss(broken)))  # the refiner stops on it
+    render = torch.rand(8, 9, 3, dtype=torch.float64, requires_grad=True)
+    first = loss.loss(render)
+    loss.loss(render)
+    with pytest.raises(RuntimeError, match="older forward"):
+        first.backward()

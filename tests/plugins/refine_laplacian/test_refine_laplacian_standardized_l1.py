@@ -64,8 +64,8 @@ def test_a_render_equal_to_the_query_up_to_gain_and_offset_has_zero_loss():
 
 
 def test_the_refiner_uses_it_only_where_it_computes_the_same_loss():
-    """Gathered for fixed weights with global standardisation; the tensor loss otherwise (log_l1,
-    local standardisation, a mask without standardisation, re-selected weights)."""
+    """Compiled for fixed weights of a standardising mask (over the mask or per neighbourhood); the
+    tensor loss otherwise (log_l1, a mask without standardisation, re-selected weights)."""
     renderer = MockRenderer()
     case = plane_refine_case(renderer)
     query, camera, start_pose = case.query, case.camera, case.init_cam_from_world
@@ -80,11 +80,10 @@ def test_the_refiner_uses_it_only_where_it_computes_the_same_loss():
         return seen
 
     assert all(gathered(standardize_window=0))
-    by_default = gathered()  # 1 coarse iteration, 3 at the finest level, which standardises per neighbourhood
-    assert by_default[0] and not any(by_default[1:])
+    assert all(gathered())  # the finest level's neighbourhood standardisation has its compiled loss too
+    assert all(gathered(standardize_window=5, standardize_window_levels="all"))
     assert not any(gathered(compiled_loss=False))
     assert not any(gathered(residual_loss="log_l1"))
-    assert not any(gathered(standardize_window=5, standardize_window_levels="all"))
     assert not any(gathered(mask="none"))
     assert not any(gathered(mask={"name": "authors_variance"}))
 
