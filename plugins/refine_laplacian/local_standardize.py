@@ -8,6 +8,8 @@ colours by different amounts in different parts of the image: standardised per `
 The neighbourhood sums are running sums in a numba loop (torch's CPU ``avg_pool2d`` took ~13 ms per 7
 x 240 x 320 pass with a 9-tap kernel, ``cumsum`` and its flipped backward ~4 ms); a box sum with
 zeros beyond the image is its own adjoint, so the backward pass is the same loop.
+:class:`LocalStandardizedL1` is a pyramid level's whole loss (standardisation and weighted L1) in
+numba loops with the backward written out, which the refiner uses on the CPU.
 """
 
 from __future__ import annotations
@@ -231,8 +233,9 @@ class LocalStandardizedL1:
     """A pyramid level's loss with neighbourhood standardisation, in compiled loops: the weighted
     (``weights`` ``[h, w]``, sum 1, fixed for the level) channel-mean L1 between the render
     standardised per ``window`` x ``window`` neighbourhood (:class:`LocalStandardizer`) and
-    ``standardized_query`` ``[h, w, 3]``; the same value and gradient as the tensor version in
-    about a fifth of its time (``benchmarks/local_standardize.py``). CPU tensors."""
+    ``standardized_query`` ``[h, w, 3]``; the same value and gradient as the tensor version (the
+    tests hold the two together) in less time (7 against 17-24 ms forward+backward at 320 x 240, one
+    thread; README, the refiner's compiled losses). CPU tensors."""
 
     def __init__(self, weights: torch.Tensor, standardized_query: torch.Tensor, window: int, floor: float) -> None:
         weights = weights.detach().double()
