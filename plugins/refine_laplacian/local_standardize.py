@@ -24,7 +24,8 @@ from numba import njit, prange
 @njit(cache=True, parallel=True)
 def _box_sum_kernel(values, reach, out):
     """``out [c, h, w]``: the sums of ``values [c, h, w]`` over each ``(2 reach + 1)``-square within the
-    image; running sums in float64 along the rows, then along the columns."""
+    image; running sums in float64 along the rows, then along the columns. A channel's values are all
+    read (into the row sums) before its output is written, so ``out`` may be ``values``."""
     channels, height, width = values.shape
     rows = np.empty((channels, height, width), np.float64)
     for ch in prange(channels):
@@ -131,8 +132,8 @@ def _local_forward_kernel(render, kept, share, count, weights, query, window, fl
     neighbourhood's variance is positive (else 0: clamped). ``boxed [6, h, w]``: scratch."""
     height, width = kept.shape
     y, mean, std, out, sign, positive = state[0], state[1], state[2], state[3], state[4], state[5]
-    loss = 0.0
-    for c in range(3):
+    global_floor = np.empty(3)
+    for c in range(3):  # y about the kept mean; boxed: k y and k y^2, summed per neighbourhood below
         total = 0.0
         for i in range(height):
             for j in range(width):
@@ -148,15 +149,16 @@ def _local_forward_kernel(render, kept, share, count, weights, query, window, fl
                 boxed[c, i, j] = kept[i, j] * value
                 boxed[3 + c, i, j] = kept[i, j] * value * value
                 squares += kept[i, j] * value * value
-        global_floor = floor_sq * squares / count + 1e-12
-        _box_sum_kernel(boxed[c:c + 1].copy(), window // 2, boxed[c:c + 1])
-        _box_sum_kernel(boxed[3 + c:4 + c].copy(), window // 2, boxed[3 + c:4 + c])
+        global_floor[c] = floor_sq * squares / count + 1e-12
+    _box_sum_kernel(boxed, window // 2, boxed)
+    loss = 0.0
+    for c in range(3):
         for i in range(height):
             for j in range(width):
                 inverse_share = 1.0 / share[i, j]
                 m = boxed[c, i, j] * inverse_share
                 v = boxed[3 + c, i, j] * inverse_share - m * m
-                s = math.sqrt(max(v, 0.0) + global_floor)
+                s = math.sqrt(max(v, 0.0) + global_floor[c])
                 x = (y[c, i, j] - m) / s
                 mean[c, i, j], std[c, i, j], out[c, i, j] = m, s, x
                 d = x - query[c, i, j]
@@ -173,32 +175,32 @@ def _local_backward_kernel(grad, kept, share, count, weights, window, floor_sq, 
     height, width = kept.shape
     y, mean, std, out, sign, positive = state[0], state[1], state[2], state[3], state[4], state[5]
     scale = grad / 3.0
-    direct = np.empty((height, width))
-    for c in range(3):
-        through_global = 0.0
+    through_global = np.zeros(3)
+    for c in range(3):  # boxed: what reaches the neighbourhood sums of k y and k y^2; image_grad: the direct path
         for i in range(height):
             for j in range(width):
                 g = weights[i, j] * scale * sign[c, i, j]
                 inverse_std = 1.0 / std[c, i, j]
                 d_var = -0.5 * g * out[c, i, j] * inverse_std * inverse_std  # dL / d(s^2)
-                through_global += d_var
+                through_global[c] += d_var
                 d_var_kept = d_var * positive[c, i, j]  # through the neighbourhood's variance, where not clamped
                 inverse_share = 1.0 / share[i, j]
-                boxed[0, i, j] = (-g * inverse_std - 2.0 * mean[c, i, j] * d_var_kept) * inverse_share
-                boxed[1, i, j] = d_var_kept * inverse_share
-                direct[i, j] = g * inverse_std
-        _box_sum_kernel(boxed[0:2].copy(), window // 2, boxed[0:2])
-        d_global = 2.0 * floor_sq * through_global / count
+                boxed[c, i, j] = (-g * inverse_std - 2.0 * mean[c, i, j] * d_var_kept) * inverse_share
+                boxed[3 + c, i, j] = d_var_kept * inverse_share
+                image_grad[i, j, c] = g * inverse_std
+    _box_sum_kernel(boxed, window // 2, boxed)
+    for c in range(3):
+        d_global = 2.0 * floor_sq * through_global[c] / count
         total = 0.0
         for i in range(height):
             for j in range(width):
-                value = direct[i, j] + kept[i, j] * (boxed[0, i, j] + y[c, i, j] * (2.0 * boxed[1, i, j] + d_global))
-                direct[i, j] = value
+                value = image_grad[i, j, c] + kept[i, j] * (boxed[c, i, j] + y[c, i, j] * (2.0 * boxed[3 + c, i, j] + d_global))
+                image_grad[i, j, c] = value
                 total += value
         shift = total / count  # the centring moves every pixel by the kept mean
         for i in range(height):
             for j in range(width):
-                image_grad[i, j, c] = direct[i, j] - kept[i, j] * shift
+                image_grad[i, j, c] -= kept[i, j] * shift
 
 
 class _LocalStandardizedL1(torch.autograd.Function):
@@ -239,12 +241,10 @@ class LocalStandardizedL1:
 
     def __init__(self, weights: torch.Tensor, standardized_query: torch.Tensor, window: int, floor: float) -> None:
         weights = weights.detach().double()
+        counts = LocalStandardizer(weights, window, floor)  # the kept pixels and their counts, as the tensor version's
         self.weights = weights.contiguous().numpy()
-        self.kept = (weights > 0).double().contiguous().numpy()
-        self.count = max(float(self.kept.sum()), 1.0)
-        share = np.empty((1, *self.kept.shape))
-        _box_sum_kernel(self.kept[None].copy(), window // 2, share)
-        self.share = np.maximum(share[0], 1e-6)
+        self.kept, self.share = counts.kept.numpy(), counts.share[0].contiguous().numpy()
+        self.count = float(counts.count)
         self.query = standardized_query.detach().double().permute(2, 0, 1).contiguous().numpy()  # [3, h, w]
         self.window, self.floor_sq = window, floor * floor
         height, width = self.kept.shape

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import torch
-import torch.nn.functional as F
 
 from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.interfaces import Refiner, Renderer
@@ -31,12 +30,12 @@ from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RefineResult, RenderOutput, View
 
 from .config import LaplacianRefinerConfig
+from .local_standardize import LocalStandardizedL1, standardize_locally
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
 from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
-from .local_standardize import LocalStandardizedL1, standardize_locally
 from .standardized_l1 import STD_EPS, MaskedPixels
 
 
@@ -66,7 +65,7 @@ class LevelStart:
     info: dict[str, Any]
     window: int = 0  # the neighbourhood of the level's standardisation (0: the whole mask)
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
-    # the weights gathered for the compiled loss (standardized_l1.py), where it computes this level's loss
+    # the compiled loss of the level (standardized_l1.py or local_standardize.py), where one computes it
     pixels: MaskedPixels | LocalStandardizedL1 | None = None
 
 
