@@ -15,20 +15,17 @@ seconds per query.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import re
 import statistics
 import sys
 from pathlib import Path
-
-import torch
 
 from lsgsfw.data.synthetic_uav.presets import DEV_SEEDS, REPORT_SEEDS
 from lsgsfw.runtime import configure_process
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_phase3_from_run import refine_run  # noqa: E402
+from phase23_cases import print_machine  # noqa: E402
 
 FINE = (0.1, 0.2)  # the survey issue's (deg, m) threshold
 
@@ -66,9 +63,7 @@ def main(argv: list[str]) -> int:
     if not runs:
         parser.exit(2, f"phase3_family_variants.py: no {args.split} runs under {args.family}\n")
     configure_process(1, "keep")
-    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
-    print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, torch {torch.__version__} (1 thread), load {load}")
-    print("command: python benchmarks/phase3_family_variants.py " + " ".join(f"'{a}'" if (" " in a or not a) else a for a in argv))
+    print_machine()
     by_preset: dict[str, dict[str, list[dict]]] = {}
     for preset, run in runs:
         rows, _, _ = refine_run(run, variants)
