@@ -81,6 +81,9 @@ class EvalConfig:
     thresholds: list[list[float]] = field(default_factory=lambda: [[2.0, 20.0], [1.0, 10.0], [0.1, 0.2]])
     pass_threshold: list[float] = field(default_factory=lambda: [0.1, 0.2])
     num_split_images: int = 4  # diagonal split images written to the report
+    # with ground truth, each phase's reprojection-equivalent error in pixels (one render of the map
+    # at the true pose per query; lsgsfw/eval/reprojection.py)
+    reprojection_error: bool = True
 
 
 @dataclass

@@ -160,8 +160,10 @@ def done_queries(records: list[dict[str, Any]], retry_failed: bool = True) -> se
     return {record["name"] for record in records if not (retry_failed and record.get("status") == "failed")}
 
 
-def query_record(view: View, outcome: QueryOutcome, error: Exception | None) -> dict[str, Any]:
-    """The results.jsonl line of one query (format: :mod:`lsgsfw.eval.records`)."""
+def query_record(view: View, outcome: QueryOutcome, error: Exception | None,
+                 reprojection_px: dict[int, float | None] | None = None) -> dict[str, Any]:
+    """The results.jsonl line of one query (format: :mod:`lsgsfw.eval.records`); ``reprojection_px``
+    the phases' reprojection-equivalent errors, when scored."""
     from .eval.records import make_record
 
     gt = view.cam_from_world
@@ -178,6 +180,7 @@ def query_record(view: View, outcome: QueryOutcome, error: Exception | None) -> 
         error=None if error is None else f"{type(error).__name__}: {error}" if not isinstance(error, StageError) else str(error),
         failed_stage=getattr(error, "stage", None) if error is not None else None,
         timings=outcome.timings, refine_history=history, metadata=view.metadata, diagnostics=outcome.diagnostics,
+        reprojection_px=reprojection_px,
     )
 
 
@@ -225,6 +228,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     from .data.database_check import readable_database
     from .eval.records import append_record, load_records
     from .eval.report import write_report
+    from .eval.reprojection import score_reprojection
     from .eval.summary import summarize
 
     # settings, stages and dataset are checked before the run directory is claimed: a user error
@@ -266,7 +270,9 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
             error = unexpected
             outcome.diagnostics["traceback"] = traceback.format_exc(limit=6)
             log.warning("query %s failed: %s", view.name, unexpected)
-        record = query_record(view, outcome, error)
+        pixels = (score_reprojection(scene, stages.renderer, view.camera, view.cam_from_world, outcome.poses)
+                  if cfg.eval.reprojection_error else None)
+        record = query_record(view, outcome, error, pixels)
         append_record(results_path, record)
         final = record["phases"].get(str(max(outcome.poses))) if outcome.poses else None
         if final and final["center_error"] is not None:

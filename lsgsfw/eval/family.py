@@ -13,7 +13,7 @@ import statistics
 from pathlib import Path
 from typing import Any, Iterable
 
-from .metrics import is_failed, phase_errors
+from .metrics import is_failed, phase_errors, phase_reprojection_px
 from .records import load_records
 
 RUN_NAME = re.compile(r"^(?P<preset>.+)-s(?P<seed>\d+)$")
@@ -70,6 +70,21 @@ def medians(records: list[dict], phase: str | None = None) -> tuple[float, float
     return statistics.median(p[0] for p in pairs), statistics.median(p[1] for p in pairs)
 
 
+def median_reprojection_px(records: list[dict], phase: str | None = None) -> float:
+    """Median reprojection-equivalent error (px) of the last phase (or ``phase``); a failed query, or
+    one without that phase, counts as infinite; a pose that was not scored (an older run) is left
+    out; NaN when none was scored."""
+    values = []
+    for record in records:
+        phases = record.get("phases") or {}
+        key = phase if phase is not None else (max(phases, key=int) if phases else None)
+        if is_failed(record) or key is None or key not in phases:
+            values.append(math.inf)
+        elif (pixels := phase_reprojection_px(record, key)) is not None:
+            values.append(pixels)
+    return statistics.median(values) if any(math.isfinite(v) for v in values) else math.nan
+
+
 def stage_medians(records: list[dict]) -> dict[str, float]:
     """Median seconds per stage over ``records``."""
     stages: dict[str, list[float]] = {}
@@ -100,17 +115,19 @@ THRESHOLDS = ((2.0, 20.0), (1.0, 10.0), (0.1, 0.2))
 
 def _cells(records: list[dict], phase: str | None = None) -> list[str]:
     if not records:
-        return ["–"] * (len(THRESHOLDS) + 2)
+        return ["–"] * (len(THRESHOLDS) + 3)
     rot, centre = medians(records, phase)
-    return [f"{100 * recall(records, *t, phase=phase):.1f}" for t in THRESHOLDS] + [f"{rot:.3f}", f"{centre:.3f}"]
+    return ([f"{100 * recall(records, *t, phase=phase):.1f}" for t in THRESHOLDS]
+            + [f"{rot:.3f}", f"{centre:.3f}", _px(median_reprojection_px(records, phase))])
 
 
 def family_table(family: dict[str, dict[str, list[dict]]], phase: str | None = None) -> str:
     """Markdown: one row per preset, the dev and report splits side by side (recall % at each
-    threshold, median rotation deg / centre error), and the flag's precision / recall on report."""
+    threshold, median rotation deg / centre error / reprojection-equivalent px), and the flag's
+    precision / recall on report."""
     threshold_names = [f"{r:g}°/{c:g}m" for r, c in THRESHOLDS]
-    header = ["preset", "n dev", *[f"dev {n}" for n in threshold_names], "dev med °", "dev med m",
-              "n rep", *[f"rep {n}" for n in threshold_names], "rep med °", "rep med m", "flag P/R (rep)"]
+    header = ["preset", "n dev", *[f"dev {n}" for n in threshold_names], "dev med °", "dev med m", "dev med px",
+              "n rep", *[f"rep {n}" for n in threshold_names], "rep med °", "rep med m", "rep med px", "flag P/R (rep)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join([":--"] + ["--:"] * (len(header) - 1)) + "|"]
     pooled: dict[str, list[dict]] = {"dev": [], "report": []}
     for preset, splits in sorted(family.items()):
@@ -124,7 +141,7 @@ def family_table(family: dict[str, dict[str, list[dict]]], phase: str | None = N
 def phase_table(family: dict[str, dict[str, list[dict]]], split: str = "report") -> str:
     """Markdown, one row per preset of one split: recall at 1°/10 m after each phase, the final
     phase at every threshold, its medians and the failure flag's precision / recall."""
-    lines = ["| preset | queries | P1 1°/10m | P2 1°/10m | P3 2°/20m | P3 1°/10m | P3 0.1°/0.2m | median ° / m | flag P / R |",
+    lines = ["| preset | queries | P1 1°/10m | P2 1°/10m | P3 2°/20m | P3 1°/10m | P3 0.1°/0.2m | median ° / m / px | flag P / R |",
              "|:--|--:|--:|--:|--:|--:|--:|--:|--:|"]
     pooled: list[dict] = []
     for preset, splits in sorted(family.items()):
@@ -141,7 +158,7 @@ def _phase_row(label: str, records: list[dict]) -> str:
     quality = flag_quality(records)
     cells = [f"{100 * recall(records, 1.0, 10.0, phase=p):.1f}" for p in ("1", "2")]
     cells += [f"{100 * recall(records, *t):.1f}" for t in THRESHOLDS]
-    cells += [f"{rot:.3f} / {centre:.3f}", f"{_pct(quality['precision'])} / {_pct(quality['recall'])} ({quality['flagged']} / {quality['failed']})"]
+    cells += [f"{rot:.3f} / {centre:.3f} / {_px(median_reprojection_px(records))}", f"{_pct(quality['precision'])} / {_pct(quality['recall'])} ({quality['flagged']} / {quality['failed']})"]
     return f"| {label} | {len(records)} | " + " | ".join(cells) + " |"
 
 
@@ -156,4 +173,8 @@ def _pct(value: float | None) -> str:
     return "–" if value is None else f"{100 * value:.0f}%"
 
 
-__all__ = ["collect_family", "family_table", "phase_table", "flag_quality", "recall", "medians", "stage_medians", "FAILURE_THRESHOLD"]
+def _px(value: float) -> str:
+    return "–" if math.isnan(value) else f"{value:.3f}"
+
+
+__all__ = ["collect_family", "family_table", "phase_table", "flag_quality", "recall", "medians", "median_reprojection_px", "stage_medians", "FAILURE_THRESHOLD"]

@@ -66,6 +66,13 @@ def phase_errors(record: dict, phase: int | str) -> tuple[float, float] | None:
     return None
 
 
+def phase_reprojection_px(record: dict, phase: int | str) -> float | None:
+    """The reprojection-equivalent error (px) of one phase of a record; None when not scored
+    (an older record, no ground truth, or the pose put the whole surface behind the camera)."""
+    entry = (record.get("phases") or {}).get(str(phase))
+    return _finite(entry.get("reprojection_px")) if entry else None
+
+
 def has_ground_truth(record: dict) -> bool:
     """Whether the record can be scored: it has a ``gt`` pose or at least one phase error."""
     if record.get("gt"):
@@ -113,4 +120,4 @@ def recall(records: list[dict], phase: int | str, rot_thr_deg: float, center_thr
     return hits / len(scored)
 
 
-__all__ = ["pose_errors", "phase_errors", "recall", "has_ground_truth", "is_failed", "scored_records", "is_hit"]
+__all__ = ["pose_errors", "phase_errors", "phase_reprojection_px", "recall", "has_ground_truth", "is_failed", "scored_records", "is_hit"]

@@ -116,11 +116,13 @@ def make_record(
     refine_history: dict | None = None,
     metadata: dict | None = None,
     diagnostics: dict | None = None,
+    reprojection_px: dict | None = None,
 ) -> dict:
     """A record in the ``results.jsonl`` format from cam_from_world poses [4, 4].
 
     ``phase_poses`` maps phase (1, 2, 3) to the estimated pose; errors are filled in when
-    ``gt_cam_from_world`` is given, else left null.
+    ``gt_cam_from_world`` is given, else left null; ``reprojection_px`` maps phase to its
+    reprojection-equivalent error in pixels (:mod:`lsgsfw.eval.reprojection`; null when not scored).
     """
     from ..geometry import pose_to_qvec_tvec
     from .metrics import pose_errors
@@ -135,7 +137,9 @@ def make_record(
         pose = as_tensor(pose)
         qvec, tvec = pose_to_qvec_tvec(pose)
         rot, center = pose_errors(pose, gt) if gt is not None else (None, None)
-        phases[str(phase)] = {"qvec": qvec, "tvec": tvec, "rotation_error_deg": rot, "center_error": center}
+        pixels = (reprojection_px or {}).get(phase, (reprojection_px or {}).get(str(phase)))
+        phases[str(phase)] = {"qvec": qvec, "tvec": tvec, "rotation_error_deg": rot, "center_error": center,
+                              "reprojection_px": pixels}
     gt_entry = None
     if gt is not None:
         qvec, tvec = pose_to_qvec_tvec(gt)

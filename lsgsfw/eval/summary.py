@@ -12,7 +12,7 @@ import statistics
 from typing import Iterable, Sequence
 
 from .family import FAILURE_THRESHOLD, believed_failed, flag_quality
-from .metrics import is_failed, is_hit, phase_errors, scored_records
+from .metrics import is_failed, is_hit, phase_errors, phase_reprojection_px, scored_records
 
 DEFAULT_THRESHOLDS: tuple[tuple[float, float], ...] = ((2.0, 20.0), (1.0, 10.0), (0.1, 0.2))
 DEFAULT_PASS_THRESHOLD: tuple[float, float] = (0.1, 0.2)
@@ -36,6 +36,7 @@ def threshold_label(rot_thr_deg: float, center_thr: float, unit: str = "m") -> s
 
 def _phase_summary(records: list[dict], scored: list[dict], phase: str, thresholds) -> dict:
     errors = [e for e in (phase_errors(r, phase) for r in records) if e is not None]
+    pixels = [p for p in (phase_reprojection_px(r, phase) for r in records) if p is not None]
     rot = [e[0] for e in errors]
     center = [e[1] for e in errors]
     recalls = []
@@ -53,6 +54,8 @@ def _phase_summary(records: list[dict], scored: list[dict], phase: str, threshol
         "num_evaluated": len(errors),
         "median_rotation_error_deg": _median(rot),
         "median_center_error": _median(center),
+        "median_reprojection_px": _median(pixels),
+        "num_reprojection_scored": len(pixels),
         "mean_rotation_error_deg": float(sum(rot) / len(rot)) if rot else None,
         "mean_center_error": float(sum(center) / len(center)) if center else None,
         "recall": recalls,

@@ -53,15 +53,14 @@ def phase_recall_table(summary: dict, unit: str = "m") -> str:
 
 
 def phase_median_table(summary: dict, unit: str = "m") -> str:
-    """Median rotation (°) and translation per phase, as the paper's median-error tables."""
-    header = ["Method", "Rot. (°) ↓", f"Trans. ({unit}) ↓", "N"]
+    """Median rotation (°) and translation per phase, as the paper's median-error tables, and the
+    median reprojection-equivalent error (px) when the run scored it."""
+    pixels = any(s.get("median_reprojection_px") is not None for s in summary["phases"].values())
+    header = ["Method", "Rot. (°) ↓", f"Trans. ({unit}) ↓"] + (["Reproj. (px) ↓"] if pixels else []) + ["N"]
     rows = [
-        [
-            PHASE_ROW_NAMES.get(phase, f"Phase {phase}"),
-            fmt(s["median_rotation_error_deg"], 4),
-            fmt(s["median_center_error"], 4),
-            str(s["num_evaluated"]),
-        ]
+        [PHASE_ROW_NAMES.get(phase, f"Phase {phase}"), fmt(s["median_rotation_error_deg"], 4), fmt(s["median_center_error"], 4)]
+        + ([fmt(s.get("median_reprojection_px"), 3)] if pixels else [])
+        + [str(s["num_evaluated"])]
         for phase, s in summary["phases"].items()
     ]
     return markdown_table(header, rows)

@@ -50,6 +50,37 @@ def test_tiny_run_localizes_and_refinement_helps(tiny_run):
     assert phase3 < phase2
 
 
+@pytest.mark.ci
+def test_every_phase_is_scored_in_pixels_and_the_backfill_gives_the_same(tiny_run, tmp_path, tiny_cache, monkeypatch):
+    """The run scores each phase's reprojection-equivalent error; benchmarks/score_reprojection.py,
+    run on a copy whose scores were taken out (a run from before them), writes the same values."""
+    import shutil
+    import sys
+
+    records = _records(tiny_run)
+    pixels = {(name, phase): entry["reprojection_px"] for name, r in records.items() for phase, entry in r["phases"].items()}
+    assert all(value is not None and value >= 0 for value in pixels.values()), pixels
+    median = lambda xs: sorted(xs)[len(xs) // 2]
+    assert median([pixels[n, "3"] for n in records]) < median([pixels[n, "2"] for n in records])
+    old = tmp_path / "old_run"
+    shutil.copytree(tiny_run, old)
+    stripped = [dict(r, phases={p: {k: v for k, v in e.items() if k != "reprojection_px"} for p, e in r["phases"].items()})
+                for r in records.values()]
+    from lsgsfw.eval.records import write_records
+
+    write_records(old / "results.jsonl", stripped)
+    monkeypatch.setenv("LSGSFW_CACHE", str(tiny_cache))
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from score_reprojection import score_run
+
+    scored, final = score_run(old)
+    assert scored == len(records) and len(final) == len(records)
+    again = _records(old)
+    for (name, phase), value in pixels.items():
+        assert again[name]["phases"][phase]["reprojection_px"] == pytest.approx(value, rel=1e-5, abs=1e-6), (name, phase)
+    assert score_run(old)[0] == 0  # scored records are left as they are
+
+
 def _complete_lines(results: Path) -> list[str]:
     """The lines of ``results`` that hold a whole record (a kill can leave a partial last line)."""
     lines = results.read_text().splitlines() if results.exists() else []

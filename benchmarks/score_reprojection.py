@@ -1,0 +1,70 @@
+"""Benchmark tool: fill in the reprojection-equivalent errors of runs recorded before they were scored.
+
+Runs since this tool's commit score each phase's ``reprojection_px`` themselves
+(``lsgsfw/eval/reprojection.py``). For an older run directory, this loads the run's dataset, map and
+renderer from its ``run_config.yaml``, renders the map at each query's true pose, and writes the
+median image displacement of every recorded phase into ``results.jsonl`` (atomically; records that
+already have it are kept as they are). Then ``survey_family.py --no-run`` prints the family's tables
+with the pixel column:
+
+    python benchmarks/score_reprojection.py runs/family/default/*-s*
+    python benchmarks/survey_family.py --out runs/family/default --split both --no-run
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from lsgsfw.data import load_dataset
+from lsgsfw.eval.records import RESULTS_FILE, load_records, write_records
+from lsgsfw.eval.reprojection import phase_reprojection_px
+from lsgsfw.geometry import pose_from_qvec_tvec
+from lsgsfw.plugin import get_plugin_system
+
+
+def score_run(run_dir: Path) -> tuple[int, list[float]]:
+    """(records newly scored, final-phase errors in px of all scored records) of one run directory."""
+    cfg = OmegaConf.load(run_dir / "run_config.yaml")
+    records = load_records(run_dir / RESULTS_FILE)
+    todo = [r for r in records if r.get("gt") and any((p or {}).get("reprojection_px") is None for p in r["phases"].values())]
+    if todo:
+        dataset = load_dataset(cfg.dataset)
+        scene = dataset.load_scene()
+        renderer = get_plugin_system().registry.create("renderer", cfg.renderer)
+        views = {view.name: view for view in dataset.queries}
+        for record in todo:
+            view = views.get(record["name"])
+            if view is None:
+                raise SystemExit(f"{run_dir}: query {record['name']!r} is not in the run's dataset")
+            poses = {phase: pose_from_qvec_tvec(entry["qvec"], entry["tvec"]) for phase, entry in record["phases"].items()}
+            for phase, pixels in phase_reprojection_px(scene, renderer, view.camera, view.cam_from_world, poses).items():
+                record["phases"][phase]["reprojection_px"] = pixels
+        write_records(run_dir / RESULTS_FILE, records)
+    final = [r["phases"][max(r["phases"], key=int)].get("reprojection_px") for r in records if r.get("phases")]
+    return len(todo), [p for p in final if p is not None]
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run directories (with results.jsonl and run_config.yaml)")
+    args = parser.parse_args(argv)
+    for run_dir in args.runs:
+        if not (run_dir / RESULTS_FILE).is_file() or not (run_dir / "run_config.yaml").is_file():
+            print(f"score_reprojection: {run_dir} is not a run directory (no {RESULTS_FILE} or run_config.yaml)", file=sys.stderr)
+            return 2
+    torch.set_num_threads(1)
+    for run_dir in args.runs:
+        scored, final = score_run(run_dir)
+        median = f"{statistics.median(final):.3f} px" if final else "–"
+        print(f"{run_dir}: {scored} records scored now; final phase median {median} over {len(final)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
