@@ -6,6 +6,9 @@ Runs ``lsgsfw localize`` once per (preset, seed) into ``OUT/<preset>-s<seed>`` (
 resumes), then prints the machine, the command, the per-phase tables (recall %, medians) with
 the dev and report seeds side by side, the failure flag's precision / recall and the median
 seconds per stage. Choose settings on ``--split dev`` only; ``--split report`` is for publishing.
+The photo world of the same layouts (photos ray-cast, maps fitted by ``lsgsfw fit`` on first use):
+
+    python benchmarks/survey_family.py --out runs/photo_family --split dev --seeds 0 -- dataset.world=photo
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ def main() -> int:
     parser.add_argument("--split", choices=("dev", "report", "both"), default="dev")
     parser.add_argument("--presets", default=",".join(SURVEY_PRESETS), help="comma-separated survey presets")
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel (each uses one torch thread)")
+    parser.add_argument("--seeds", default="", help="comma-separated seeds: only these of the split's (a quicker first look)")
     parser.add_argument("--query-shards", type=int, default=1, help="localize every n-th query only (quick dev loops)")
     parser.add_argument("--no-run", action="store_true", help="only print the tables of existing runs")
     parser.add_argument("overrides", nargs="*", help="lsgsfw localize overrides (after --)")
@@ -53,6 +57,11 @@ def main() -> int:
     if unknown:
         parser.error(f"unknown survey presets {unknown}; available: {sorted(SURVEY_PRESETS)}")
     seeds = {"dev": DEV_SEEDS, "report": REPORT_SEEDS, "both": DEV_SEEDS + REPORT_SEEDS}[args.split]
+    if args.seeds:
+        chosen = [int(seed) for seed in args.seeds.split(",") if seed.strip()]
+        if not set(chosen) <= set(seeds):
+            parser.error(f"--seeds {args.seeds}: not all among the {args.split} seeds {list(seeds)}")
+        seeds = tuple(chosen)
     jobs = [(preset, seed) for seed in seeds for preset in presets]
 
     print_machine()
