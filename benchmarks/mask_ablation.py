@@ -33,6 +33,7 @@ from phase23_cases import phase2_poses, print_machine, refiner_overrides  # noqa
 from lsgsfw.config import SyntheticUAVConfig  # noqa: E402
 from lsgsfw.data.synthetic_uav import load_synthetic_uav, params_from_config  # noqa: E402
 from lsgsfw.data.synthetic_uav.generate import map_badness, plan_scenes, render_degradation  # noqa: E402
+from lsgsfw.eval.reprojection import displacement_px, view_surface  # noqa: E402
 from lsgsfw.geometry import center_error, rotation_error_deg  # noqa: E402
 from lsgsfw.imaging import scale_image_and_camera  # noqa: E402
 from lsgsfw.io.ply import read_ply  # noqa: E402
@@ -57,17 +58,12 @@ def level_scales(cfg: LaplacianRefinerConfig) -> list[float]:
 
 @torch.no_grad()
 def reprojection_px(renderer, scene, camera, estimate: torch.Tensor, gt: torch.Tensor) -> float:
-    """Mean image displacement (px) of the surface seen at ``gt`` when it is projected with ``estimate`` instead."""
+    """Mean image displacement (px) of the surface seen at ``gt`` when it is projected with ``estimate`` instead
+    (the runs' ``reprojection_px`` is the median of the same displacements)."""
     out = renderer.render(scene, camera, gt.float())
-    seen = out.alpha > 0.5
-    ys, xs = torch.meshgrid(torch.arange(camera.height) + 0.5, torch.arange(camera.width) + 0.5, indexing="ij")
-    z = out.depth.double()[seen]
-    u, v = xs[seen].double(), ys[seen].double()
-    in_cam = torch.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z, torch.ones_like(z)], -1)  # [n, 4]
-    moved = in_cam @ (estimate.double() @ torch.linalg.inv(gt.double())).T
-    du = moved[:, 0] / moved[:, 2] * camera.fx + camera.cx - u
-    dv = moved[:, 1] / moved[:, 2] * camera.fy + camera.cy - v
-    return float(torch.sqrt(du * du + dv * dv).mean())
+    shape = (camera.height, camera.width)
+    pixels, points = view_surface(out.depth.reshape(shape), out.alpha.reshape(shape), camera)
+    return float(displacement_px(pixels, points, camera, estimate, gt).mean())
 
 
 def overlap(args, dataset, degraded, renderer, queries, starts) -> None:
