@@ -52,7 +52,10 @@ class PipelineConfig:
     relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
     # A query whose final pose has a lower confidence (lsgsfw/verification.py: structure NCC of the
     # map rendered there against the query) is flagged as believed failed in results and report.
-    min_confidence: float = 0.3
+    # 0.22: midway between the highest confidence of a wrong pose (0.186) and the lowest of a right one
+    # (0.272, a photo-world query on another day) over the dev poses of both worlds, rounded down
+    # (benchmarks/confidence_check.py; README, "Where the defaults differ")
+    min_confidence: float = 0.22
     # A Phase-2 candidate whose search reports at least this confidence (SearchResult.diagnostics
     # ["confidence"]; searcher=pnp: inliers / 100) is taken without searching the remaining
     # candidates (retrieval puts the best-verified one first). inf: search every candidate.

@@ -60,7 +60,7 @@ class Localizer:
     relpose_min_confidence: float = 0.2
     anchor_min_alpha: float = 0.5
     anchor_radius: int = 2
-    min_confidence: float = 0.3  # below this the query is flagged as a (self-declared) failure
+    min_confidence: float = 0.22  # below this the query is flagged as a (self-declared) failure
     accept_search_confidence: float = math.inf  # a search result this confident ends the candidate loop
     retry_search_with_photo: bool = False  # no result from the renders: search again with the database photos
     database: list[View] = field(default_factory=list)  # the real database views, for refine_photos
