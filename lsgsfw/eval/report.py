@@ -61,6 +61,14 @@ def _link(target: Path, start: Path) -> str:
     return Path(os.path.relpath(target, start)).as_posix().replace(" ", "%20")
 
 
+REPROJECTION_NOTE = (
+    "Reproj.: the reprojection-equivalent error, the median distance in pixels by which the pose moves the "
+    "map's surface seen from the true pose (the map rendered there, alpha >= 0.5): it compares across "
+    "altitudes and lenses, where a tilt and a sideways shift that nearly cancel over flat ground do not show "
+    "in the rotation and translation errors alone."
+)
+
+
 def _counts_line(summary: dict) -> str:
     counts = summary["counts"]
     return (
@@ -143,6 +151,8 @@ def write_report(
     if summary["phases"]:
         lines += ["## Phase ablation: recall (%)", "", phase_recall_table(summary, unit), ""]
         lines += ["## Median errors", "", phase_median_table(summary, unit), ""]
+        if any(s.get("median_reprojection_px") is not None for s in summary["phases"].values()):
+            lines += [REPROJECTION_NOTE, ""]
     else:
         lines += ["## Phase ablation: recall (%)", "", "No query produced a pose.", ""]
     lines += _challenging_section(summary, unit)

@@ -106,6 +106,18 @@ def test_a_render_that_fails_costs_only_the_score(caplog):
     assert score_reprojection(_FakeScene(), MockRenderer(), CAMERA, None, {3: _nadir()}) == {}  # no truth
 
 
+def test_the_report_explains_the_pixel_column_when_it_has_one(tmp_path):
+    from lsgsfw.eval.report import write_report
+
+    truth = _nadir()
+    scored = [make_record("q", {3: truth}, truth, reprojection_px={3: 0.1})]
+    write_report(tmp_path / "new", scored, summarize(scored))
+    assert "Reproj.: the reprojection-equivalent error" in (tmp_path / "new" / "report.md").read_text()
+    unscored = [make_record("q", {3: truth}, truth)]
+    write_report(tmp_path / "old", unscored, summarize(unscored))
+    assert "Reproj." not in (tmp_path / "old" / "report.md").read_text()
+
+
 def test_records_summaries_and_tables_carry_the_pixels():
     truth = _nadir()
     records = [make_record(f"q{i}", {2: _nadir(x=0.5), 3: truth}, truth, reprojection_px={2: 2.0, 3: 0.1 * i}) for i in range(3)]
@@ -115,6 +127,7 @@ def test_records_summaries_and_tables_carry_the_pixels():
     assert summary["phases"]["3"]["median_reprojection_px"] == pytest.approx(0.1)  # over the queries that have the phase
     assert summary["phases"]["2"]["num_reprojection_scored"] == 3
     assert "Reproj. (px)" in phase_median_table(summary) and "| 0.100 |" in phase_median_table(summary)
+    assert "Reproj. (px)" not in phase_median_table(summarize([make_record("old", {3: truth}, truth)]))  # a run from before
     # the family tables count a failed query as infinitely far off, as for the other medians
     assert median_reprojection_px(records) == pytest.approx(0.15)
     assert math.isnan(median_reprojection_px([make_record("old", {3: truth}, truth)]))  # a run from before the score
