@@ -41,7 +41,7 @@ def score_run(run_dir: Path) -> tuple[int, list[float]]:
         for record in todo:
             view = views.get(record["name"])
             if view is None:
-                raise SystemExit(f"{run_dir}: query {record['name']!r} is not in the run's dataset")
+                raise ValueError(f"query {record['name']!r} is not in the run's dataset")
             poses = {phase: pose_from_qvec_tvec(entry["qvec"], entry["tvec"]) for phase, entry in record["phases"].items()}
             for phase, pixels in phase_reprojection_px(scene, renderer, view.camera, view.cam_from_world, poses).items():
                 record["phases"][phase]["reprojection_px"] = pixels
@@ -59,11 +59,17 @@ def main(argv: list[str]) -> int:
             print(f"score_reprojection: {run_dir} is not a run directory (no {RESULTS_FILE} or run_config.yaml)", file=sys.stderr)
             return 2
     torch.set_num_threads(1)
-    for run_dir in args.runs:
-        scored, final = score_run(run_dir)
+    failed = 0
+    for run_dir in args.runs:  # a run that cannot be scored is named in one line; the others go on
+        try:
+            scored, final = score_run(run_dir)
+        except (Exception, SystemExit) as error:  # noqa: BLE001 -- its results.jsonl is left as it was
+            print(f"score_reprojection: {run_dir}: {type(error).__name__}: {error}", file=sys.stderr, flush=True)
+            failed += 1
+            continue
         median = f"{statistics.median(final):.3f} px" if final else "–"
         print(f"{run_dir}: {scored} records scored now; final phase median {median} over {len(final)}", flush=True)
-    return 0
+    return 2 if failed else 0
 
 
 if __name__ == "__main__":
