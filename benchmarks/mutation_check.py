@@ -48,6 +48,7 @@ class Break:
 
 REFINE_TEST = "tests/plugins/refine_laplacian/test_refine_laplacian.py::test_trajectory_does_not_depend_on_the_world_frame"
 PIXEL_CENTRE_TEST = "tests/plugins/renderer_torch/test_renderer_torch_pixel_centres.py"
+REPROJECTION_TEST = "tests/eval/test_eval_reprojection.py"
 
 BREAKS = (
     Break(
@@ -121,6 +122,20 @@ BREAKS = (
         (("plugins/search_photometric/paper_search.py", "K_inv = torch.linalg.inv(camera.K)\n",
           "K_inv = torch.linalg.inv(camera.K)\n    K_inv[0, 0], K_inv[1, 1] = K_inv[1, 1].clone(), K_inv[0, 0].clone()\n"),),
         ("tests/plugins/search_photometric/test_search_photometric_rays.py",),
+    ),
+    Break(
+        "reprojection_pixel_corners",
+        "the reprojection-equivalent error lifts the true view's surface at pixel corners, not centres",
+        (("lsgsfw/eval/reprojection.py", "pixels = torch.stack([cols.double() + 0.5, rows.double() + 0.5], -1)",
+          "pixels = torch.stack([cols.double(), rows.double()], -1)"),),
+        (REPROJECTION_TEST,),
+    ),
+    Break(
+        "reprojection_depth_as_range",
+        "the reprojection-equivalent error takes the expected depth (z) for the distance along the ray",
+        (("lsgsfw/eval/reprojection.py", "return pixels, pixel_ray_camera(pixels, camera) * depth[rows, cols][:, None]",
+          "rays = pixel_ray_camera(pixels, camera)\n    return pixels, rays / rays.norm(dim=-1, keepdim=True) * depth[rows, cols][:, None]"),),
+        (REPROJECTION_TEST,),
     ),
 )
 
