@@ -56,6 +56,10 @@ class PipelineConfig:
     # (0.272, a photo-world query on another day) over the dev poses of both worlds, rounded down
     # (benchmarks/confidence_check.py; README, "Where the defaults differ")
     min_confidence: float = 0.22
+    # The refined pose checked against the searcher's correspondences at the Phase-2 pose (searcher=pnp;
+    # lsgsfw/pose_check.py): where their chi2 (6 dof) exceeds this, the pose is pulled back towards their
+    # best pose until it does not. 16.8: the test's 1 % level. inf: off (the paper)
+    refine_check_chi2: float = 16.8
     # A Phase-2 candidate whose search reports at least this confidence (SearchResult.diagnostics
     # ["confidence"]; searcher=pnp: inliers / 100) is taken without searching the remaining
     # candidates (retrieval puts the best-verified one first). inf: search every candidate.

@@ -65,6 +65,7 @@ class Localizer:
     retry_search_with_photo: bool = False  # no result from the renders: search again with the database photos
     database: list[View] = field(default_factory=list)  # the real database views, for refine_photos
     refine_photos: int = 0  # database photos nearest to the Phase-2 pose handed to the refiner
+    refine_check_chi2: float = math.inf  # the refined pose pulled back where Phase 2's correspondences reject it
 
     def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
         """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
@@ -76,9 +77,31 @@ class Localizer:
         if self.phases >= 3:
             outcome.refine = self._refine(query, camera, outcome.poses[2], outcome)
             outcome.poses[3] = outcome.refine.cam_from_world.detach().double()
+            self._check_refined(query, camera, outcome)
         self._verify(query, camera, outcome)
         outcome.timings["total"] = time.perf_counter() - started
         return outcome
+
+    def _check_refined(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> None:
+        """``refine_check_chi2``: where the searcher's correspondences at the Phase-2 pose reject the
+        refined pose (chi2 above the threshold), it is pulled back towards their best pose just far
+        enough (:mod:`lsgsfw.pose_check`). A check that cannot be made leaves the pose as refined."""
+        if not math.isfinite(self.refine_check_chi2):
+            return
+        t0 = time.perf_counter()
+        info: dict[str, Any] = {"threshold": self.refine_check_chi2}
+        try:
+            check = self.stages.searcher.pose_check(query, camera, outcome.poses[2], self.scene, self.stages.renderer)
+        except Exception as error:  # noqa: BLE001 -- the refined pose stands; the reason is recorded
+            check, info["error"] = None, f"{type(error).__name__}: {error}"
+        if check is None:
+            info.setdefault("skipped", "the searcher gave no correspondences to check against")
+        else:
+            pose, kept, chi2 = check.pull_back(outcome.poses[3], self.refine_check_chi2)
+            info.update(chi2=chi2, kept=kept, correspondences=int(check.points_world.shape[0]))
+            outcome.poses[3] = pose.to(outcome.poses[3])
+        outcome.diagnostics["refine_check"] = info
+        outcome.timings["refine_check"] = time.perf_counter() - t0
 
     def _verify(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> None:
         """Confidence of the final pose, and the flag of a query the pipeline believes failed."""

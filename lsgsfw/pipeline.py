@@ -105,6 +105,8 @@ def check_config(cfg: DictConfig) -> None:
     pipeline_device(cfg.pipeline.device)  # pipeline.device=cuda without CUDA: refused now, in one line
     if not 0 <= cfg.query.shard < cfg.query.num_shards:  # also checked by select_queries; here before the dataset loads
         raise ConfigError(f"query.shard={cfg.query.shard} must be in [0, query.num_shards={cfg.query.num_shards})")
+    if not cfg.pipeline.refine_check_chi2 > 0:
+        raise ConfigError(f"pipeline.refine_check_chi2={cfg.pipeline.refine_check_chi2} must be > 0 (inf: no check)")
 
 
 def build_stages(cfg: DictConfig) -> Stages:
@@ -220,7 +222,7 @@ def make_localizer(cfg: DictConfig, stages: Stages, scene, database: list | None
                      min_confidence=pipeline.min_confidence, accept_search_confidence=pipeline.accept_search_confidence,
                      anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius,
                      retry_search_with_photo=pipeline.retry_search_with_photo, database=list(database or []),
-                     refine_photos=pipeline.refine_photos)
+                     refine_photos=pipeline.refine_photos, refine_check_chi2=pipeline.refine_check_chi2)
 
 
 def run_localization(cfg: DictConfig) -> dict[str, Any]:

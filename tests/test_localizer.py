@@ -229,3 +229,44 @@ def test_nearest_database_views_skip_views_that_look_elsewhere():
     rendered = View("rendered", camera, _pose(0.05, 0.0), source="rendered")
     assert [v.name for v in nearest_database_views([near_but_sideways, farther, rendered], query, 2)] == ["farther"]
     assert nearest_database_views([farther], query, 0) == []
+
+
+class _SkewedRefiner:
+    """A test double of the Refiner: returns the start turned by 1 deg (a refinement gone astray)."""
+
+    def refine(self, query, camera, init_cam_from_world, scene, renderer, **extra):
+        from lsgsfw.geometry import se3_exp
+        from lsgsfw.types import RefineResult
+
+        turned = se3_exp(torch.tensor([0.0, 0.0, 0.0, math.radians(1.0), 0.0, 0.0], dtype=torch.float64)) @ init_cam_from_world.double()
+        return RefineResult(cam_from_world=turned, best_loss=0.0, pose_history=turned[None], loss_history=torch.zeros(1))
+
+
+def test_a_refined_pose_the_pnp_matches_reject_is_pulled_back_and_the_check_recorded(setting):
+    renderer, camera, database, retriever = setting
+    stages = Stages(renderer, retriever, _component("relpose", "opencv"), _component("searcher", "pnp"), _SkewedRefiner())
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    query = renderer.render(None, camera, gt).rgb.float()
+    unchecked = Localizer(stages, ground_grid_scene()).localize(query, camera, QueryOutcome())
+    assert "refine_check" not in unchecked.diagnostics  # the Localizer's own default: no check
+    assert float(rotation_error_deg(unchecked.poses[3], gt)) > 0.9
+    checked = Localizer(stages, ground_grid_scene(), refine_check_chi2=16.8).localize(query, camera, QueryOutcome())
+    info = checked.diagnostics["refine_check"]
+    assert info["chi2"] > 16.8 and 0.0 <= info["kept"] < 0.5 and info["correspondences"] >= 12
+    assert float(rotation_error_deg(checked.poses[3], gt)) < 0.5
+    assert "refine_check" in checked.timings
+
+
+def test_a_check_that_cannot_be_made_leaves_the_refined_pose(setting):
+    renderer, camera, database, retriever = setting
+
+    class BrokenCheck(type(_component("searcher", "pnp"))):
+        def pose_check(self, *args, **kwargs):
+            raise RuntimeError("planted failure")
+
+    searcher = BrokenCheck(OmegaConf.structured(get_registry().get("searcher", "pnp").schema))
+    stages = Stages(renderer, retriever, _component("relpose", "opencv"), searcher, _SkewedRefiner())
+    query = renderer.render(None, camera, _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)).rgb.float()
+    outcome = Localizer(stages, ground_grid_scene(), refine_check_chi2=16.8).localize(query, camera, QueryOutcome())
+    assert outcome.diagnostics["refine_check"]["error"] == "RuntimeError: planted failure"
+    assert float(rotation_error_deg(outcome.poses[3], outcome.poses[2])) == pytest.approx(1.0, abs=1e-6)

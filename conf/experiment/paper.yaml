@@ -13,6 +13,7 @@ retriever:
   rerank_candidates: 0  # ranked by the global descriptor only
   db_augmentation: true  # one rendered view at the midpoint of consecutive database poses
 pipeline:
+  refine_check_chi2: .inf  # no check of the refined pose against Phase 2's correspondences
   phases: 3
   relpose_min_confidence: 0.0  # Eq. 1 always: R_q = dR R_ref
 searcher:

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 
-from ..types import GaussianScene, SearchProblem, SearchResult
+from typing import TYPE_CHECKING
+
+import torch
+
+from ..types import Camera, GaussianScene, SearchProblem, SearchResult
 from .renderer import Renderer
+
+if TYPE_CHECKING:
+    from ..pose_check import PoseCheck
 
 
 class Searcher(ABC):
@@ -19,6 +26,9 @@ class Searcher(ABC):
     problem carries one (``SearchProblem.ref_image``). ``uses_reference_photo = True`` asks for it
     on every candidate; ``accepts_reference_photo = True`` lets the pipeline retry with it when no
     candidate gave a result from the renders (``pipeline.retry_search_with_photo``).
+
+    A searcher whose result rests on correspondences can return them from :meth:`pose_check`; the
+    pipeline then checks the refined pose against them (``pipeline.refine_check_chi2``).
     """
 
     uses_relative_pose: bool = True
@@ -28,3 +38,10 @@ class Searcher(ABC):
     @abstractmethod
     def search(self, problem: SearchProblem, scene: GaussianScene, renderer: Renderer) -> SearchResult:
         """Best pose for one retrieval candidate; ``SearchResult.loss`` is comparable across candidates."""
+
+    def pose_check(self, query: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor, scene: GaussianScene,
+                   renderer: Renderer) -> "PoseCheck | None":
+        """The searcher's evidence about the query's pose near ``cam_from_world`` ``[4, 4]`` (its
+        Phase-2 result), for checking a later pose (:class:`lsgsfw.pose_check.PoseCheck`); None
+        (the default) when it has none."""
+        return None

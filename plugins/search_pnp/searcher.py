@@ -11,6 +11,7 @@ import torch.nn.functional as F
 
 from lsgsfw.features import gray_uint8, match_descriptors, rootsift
 from lsgsfw.interfaces import Renderer, Searcher
+from lsgsfw.pose_check import PoseCheck
 from lsgsfw.types import Camera, GaussianScene, RenderOutput, SearchProblem, SearchResult
 
 from .config import PnPSearchConfig
@@ -60,9 +61,11 @@ class PnPSearcher(Searcher):
         return self._query_features[1]
 
     def _solve(self, query: torch.Tensor, camera: Camera, render: RenderOutput, render_camera: Camera,
-               render_cam_from_world: torch.Tensor, photo: torch.Tensor | None = None) -> tuple[PnPSolution | None, dict[str, Any]]:
+               render_cam_from_world: torch.Tensor, photo: torch.Tensor | None = None
+               ) -> tuple[PnPSolution | None, dict[str, Any], np.ndarray, np.ndarray]:
         """PnP from matches of the query with ``photo`` ``[H, W, 3]`` (when given) or the render, both
-        at ``render_cam_from_world``, lifted with the render's depth."""
+        at ``render_cam_from_world``, lifted with the render's depth: (solution, info, the lifted
+        correspondences' world points ``[M, 3]`` and query pixels ``[M, 2]``)."""
         cfg = self.cfg
         query_xy, query_desc = self._features_of_query(query)
         reference = photo if photo is not None else render.rgb
@@ -70,16 +73,32 @@ class PnPSearcher(Searcher):
         pairs = match_descriptors(query_desc, ref_desc, cfg.ratio, cfg.mutual)  # [M, 2] (query, ref)
         info: dict[str, Any] = {"num_matches": int(len(pairs)), "reference": "photo" if photo is not None else "render"}
         if len(pairs) < cfg.min_inliers:
-            return None, info
+            return None, info, np.zeros((0, 3)), np.zeros((0, 2))
         points_world, valid = lift_to_world(ref_xy[pairs[:, 1]], render.depth, render.alpha, render_camera, render_cam_from_world, cfg.min_alpha,
                                              cfg.max_depth_step)
+        pixels = query_xy[pairs[valid, 0]]
         info["num_lifted"] = int(valid.sum())
         threshold = cfg.ransac_threshold_px * camera.width / 320.0
-        solution = solve_pnp(points_world, query_xy[pairs[valid, 0]], camera, threshold, cfg.ransac_iterations, cfg.ransac_confidence, cfg.seed)
+        solution = solve_pnp(points_world, pixels, camera, threshold, cfg.ransac_iterations, cfg.ransac_confidence, cfg.seed)
         info["num_inliers"] = 0 if solution is None else solution.num_inliers
         if solution is None or solution.num_inliers < cfg.min_inliers:
-            return None, info
-        return solution, info
+            return None, info, points_world, pixels
+        return solution, info, points_world, pixels
+
+    def pose_check(self, query: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor, scene: GaussianScene,
+                   renderer: Renderer) -> PoseCheck | None:
+        """The query matched with the render at ``cam_from_world`` (the Phase-2 pose) and solved again:
+        its inlier correspondences and their best pose; None when PnP finds too few inliers."""
+        pose = cam_from_world.detach().double()
+        with torch.no_grad():
+            render = renderer.render(scene, camera, pose.to(device=scene.means.device, dtype=scene.dtype))
+        render = RenderOutput(render.rgb.detach().cpu(), render.depth.detach().cpu(), render.alpha.detach().cpu())
+        solution, _, points_world, pixels = self._solve(query.detach().cpu(), camera, render, camera, pose.cpu())
+        if solution is None:
+            return None
+        keep = solution.inliers
+        return PoseCheck(torch.from_numpy(points_world[keep]).double(), torch.from_numpy(pixels[keep]).double(), camera,
+                         solution.cam_from_world)
 
     def _photometric_loss(self, query: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor, scene: GaussianScene, renderer: Renderer) -> float:
         small = camera.scaled(self.cfg.loss_scale)
@@ -92,14 +111,15 @@ class PnPSearcher(Searcher):
         """Raises ValueError when too few correspondences support a pose (the candidate gives none)."""
         cfg = self.cfg
         photo = problem.ref_image  # given on every candidate with reference=photo, or on the pipeline's retry
-        solution, info = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera, problem.ref_cam_from_world.double(), photo)
+        solution, info, _, _ = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera,
+                                           problem.ref_cam_from_world.double(), photo)
         if solution is None:
             raise ValueError(f"PnP: too few correspondences ({info}) for at least {cfg.min_inliers} inliers")
         rounds = [info]
         for _ in range(cfg.rounds - 1):  # re-render where the query is and match again
             with torch.no_grad():
                 render = renderer.render(scene, problem.camera, solution.cam_from_world.to(scene.dtype))
-            better, info = self._solve(problem.query, problem.camera, render, problem.camera, solution.cam_from_world)
+            better, info, _, _ = self._solve(problem.query, problem.camera, render, problem.camera, solution.cam_from_world)
             rounds.append(info)
             if better is None or better.num_inliers < solution.num_inliers // 2:
                 break

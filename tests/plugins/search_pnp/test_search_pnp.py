@@ -140,3 +140,21 @@ def test_mutual_matching_drops_one_sided_matches():
     b = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]], dtype=np.float32)
     assert sorted(map(tuple, match(a, b, ratio=0.9, mutual=False).tolist())) == [(0, 0), (1, 0), (2, 1)]
     assert sorted(map(tuple, match(a, b, ratio=0.9, mutual=True).tolist())) == [(0, 0), (2, 1)]
+
+
+def test_pose_check_solves_again_at_the_phase2_pose_and_rejects_what_its_matches_do_not_explain(renderer, camera, scene):
+    """The check (pipeline.refine_check_chi2) matches the query with the render at the Phase-2 pose;
+    its best pose is the truth up to the matches' noise, which it accepts, and a 1 deg tilt it rejects."""
+    from lsgsfw.geometry import se3_exp
+
+    truth = look_at(torch.tensor([0.3, -1.6, 2.6]), torch.tensor([0.8, 0.4, 0.0])).double()
+    query = renderer.render(scene, camera, truth).rgb
+    phase2 = se3_exp(torch.tensor([0.02, -0.01, 0.0, 0.0, 0.01, 0.0], dtype=torch.float64)) @ truth
+    check = PnPSearcher(PnPSearchConfig()).pose_check(query, camera, phase2, scene, renderer)
+    assert check is not None and check.points_world.shape[0] >= PnPSearchConfig().min_inliers
+    assert float(rotation_error_deg(check.best, truth)) < 0.1
+    assert check.chi2(truth) < 16.8
+    tilted = se3_exp(torch.tensor([0.0, 0.0, 0.0, 0.0, np.radians(1.0), 0.0], dtype=torch.float64)) @ truth
+    assert check.chi2(tilted) > 100.0
+    flat = MockRenderer(detail=False)  # no texture: no correspondences, no check
+    assert PnPSearcher(PnPSearchConfig()).pose_check(torch.full_like(query, 0.5), camera, phase2, scene, flat) is None
