@@ -128,3 +128,15 @@ class SearcherContractSuite(MockPlaneFixtures):
         offset = camera_center(result.cam_from_world.double()) - problem.anchor_world.double()  # [3]
         in_camera = problem.query_rotation.double() @ offset
         assert in_camera[2] < 0, "the camera must be behind the anchor along its optical axis"
+
+    def test_pose_check_is_none_or_explains_its_own_best_pose(self, searcher, plane_case, scene, mock_renderer):
+        """``pose_check`` (pipeline.refine_check_chi2) returns None or a PoseCheck whose best pose is
+        rigid and scores chi2 0, and which pulls back no pose it accepts."""
+        check = searcher.pose_check(plane_case.problem.query, plane_case.problem.camera, plane_case.gt_cam_from_world,
+                                    scene, mock_renderer)
+        if check is None:
+            return
+        assert is_rigid_pose(check.best)
+        assert check.chi2(check.best) == pytest.approx(0.0, abs=1e-6)
+        pose, kept, _ = check.pull_back(check.best, 16.8)
+        assert kept == 1.0 and torch.allclose(pose, check.best)
