@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .geometry import camera_center, pose_from_rotation_center, so3_exp, so3_log
+from .geometry import pose_midpoint
 from .geometry.projection import project_to_pixels
 from .types import Camera
 
@@ -63,8 +63,9 @@ class PoseCheck:
 
     def pull_back(self, cam_from_world: torch.Tensor, threshold: float) -> tuple[torch.Tensor, float, float]:
         """(pose, t, chi2 of ``cam_from_world``): ``cam_from_world`` itself (t = 1) when its chi2 is at most
-        ``threshold``, else the point ``t`` in [0, 1) of the geodesic from :attr:`best` to it (rotation
-        along so(3), centre on the line) farthest from :attr:`best` whose chi2 is at most ``threshold``."""
+        ``threshold``, else the point ``t`` in [0, 1) of the geodesic from :attr:`best` to it
+        (:func:`lsgsfw.geometry.pose_midpoint`: rotation by slerp, centre on the line) farthest from
+        :attr:`best` whose chi2 is at most ``threshold``."""
         target = cam_from_world.double().cpu()
         chi2 = self.chi2(target)
         if not chi2 > threshold:  # also keeps the pose when chi2 is NaN: no evidence against it
@@ -72,19 +73,11 @@ class PoseCheck:
         inside, outside = 0.0, 1.0
         for _ in range(BISECTION_STEPS):  # chi2 grows along the geodesic away from the optimum
             middle = 0.5 * (inside + outside)
-            if self.chi2(geodesic(self.best, target, middle)) > threshold:
+            if self.chi2(pose_midpoint(self.best, target, middle)) > threshold:
                 outside = middle
             else:
                 inside = middle
-        return geodesic(self.best, target, inside), inside, chi2
+        return pose_midpoint(self.best, target, inside), inside, chi2
 
 
-def geodesic(start: torch.Tensor, end: torch.Tensor, t: float) -> torch.Tensor:
-    """cam_from_world ``[4, 4]`` at ``t`` in [0, 1] from ``start`` to ``end``: the rotation along
-    so(3), the camera centre on the straight line."""
-    rotation = so3_exp(t * so3_log(end[:3, :3] @ start[:3, :3].T)) @ start[:3, :3]
-    centre = (1.0 - t) * camera_center(start) + t * camera_center(end)
-    return pose_from_rotation_center(rotation, centre)
-
-
-__all__ = ["PoseCheck", "geodesic", "MIN_CORRESPONDENCES"]
+__all__ = ["PoseCheck", "MIN_CORRESPONDENCES"]

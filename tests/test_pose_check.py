@@ -7,8 +7,8 @@ import math
 import pytest
 import torch
 
-from lsgsfw.geometry import camera_center, look_at, rotation_error_deg, se3_exp
-from lsgsfw.pose_check import MIN_CORRESPONDENCES, PoseCheck, geodesic
+from lsgsfw.geometry import look_at, rotation_error_deg, se3_exp
+from lsgsfw.pose_check import MIN_CORRESPONDENCES, PoseCheck
 from lsgsfw.types import Camera
 
 CAMERA = Camera.from_fxfycxcy(320, 240, 300.0, 300.0, 160.0, 120.0)
@@ -68,14 +68,6 @@ def test_a_move_along_the_tilt_shift_valley_costs_little_and_is_kept_longer():
     valley = _moved(truth, [-90.0 * tilt, 0.0, 0.0, 0.0, tilt, 0.0])
     assert check.chi2(valley) < 0.1 * check.chi2(plain)
     assert check.pull_back(valley, 16.8)[1] > check.pull_back(plain, 16.8)[1]
-
-
-def test_geodesic_ends_and_middle():
-    a, b = _truth(), _moved(_truth(), [1.0, -2.0, 0.5, 0.0, math.radians(2.0), 0.0])
-    assert torch.allclose(geodesic(a, b, 0.0), a, atol=1e-9) and torch.allclose(geodesic(a, b, 1.0), b, atol=1e-9)
-    middle = geodesic(a, b, 0.5)
-    assert float(rotation_error_deg(middle, a)) == pytest.approx(1.0, rel=1e-6)
-    assert torch.allclose(camera_center(middle), 0.5 * (camera_center(a) + camera_center(b)), atol=1e-9)
 
 
 def test_points_behind_a_pose_and_too_few_correspondences():
