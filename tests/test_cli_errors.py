@@ -150,6 +150,7 @@ class TestSettings:
             ("refiner.iters=3", ["refiner.iters", "did you mean iterations?"]),
             ("dataset.preset=huge", ["dataset.preset=huge", "tiny", "small"]),
             ("query.shard=3", ["query.shard=3", "query.num_shards=1"]),
+            ("pipeline.refine_check_chi2=0", ["pipeline.refine_check_chi2=0.0", "must be > 0"]),
         ],
     )
     def test_bad_value_is_refused_before_the_dataset_is_loaded(self, tmp_path, capsys, override, expected):

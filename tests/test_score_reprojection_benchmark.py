@@ -27,3 +27,9 @@ def test_a_run_whose_dataset_cannot_be_loaded_is_named_and_its_results_kept(tmp_
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().count("\n") == 0 and str(run) in result.stderr, result.stderr
     assert (run / "results.jsonl").read_text() == line
+
+
+def test_the_refine_check_benchmark_refuses_a_folder_without_a_run_in_one_line(tmp_path):
+    script = SCRIPT.parent / "refine_check_from_run.py"
+    result = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True, text=True)
+    assert result.returncode == 2 and result.stderr.strip().count("\n") == 0 and "is not a run directory" in result.stderr
