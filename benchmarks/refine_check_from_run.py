@@ -19,12 +19,10 @@ import sys
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 
 sys.path.insert(0, str(Path(__file__).parent))
-from phase23_cases import print_machine  # noqa: E402
+from phase23_cases import load_run, print_machine  # noqa: E402
 
-from lsgsfw.data import load_dataset  # noqa: E402
 from lsgsfw.eval.family import RUN_NAME  # noqa: E402
 from lsgsfw.eval.reprojection import phase_reprojection_px  # noqa: E402
 from lsgsfw.geometry import center_error, pose_from_qvec_tvec, rotation_error_deg  # noqa: E402
@@ -33,11 +31,8 @@ from lsgsfw.plugin import get_plugin_system  # noqa: E402
 
 def check_run(run_dir: Path, threshold: float) -> list[dict]:
     """Per query: errors (rot, ctr, px) of the recorded Phase 3 and of the checked pose, chi2, kept share."""
-    cfg = OmegaConf.load(run_dir / "run_config.yaml")
-    dataset = load_dataset(cfg.dataset)
-    scene = dataset.load_scene()
-    registry = get_plugin_system().registry
-    renderer, searcher = registry.create("renderer", cfg.renderer), registry.create("searcher", cfg.searcher)
+    cfg, dataset, scene, renderer = load_run(run_dir)
+    searcher = get_plugin_system().registry.create("searcher", cfg.searcher)
     views = {view.name: view for view in dataset.queries}
     rows = []
     for line in (run_dir / "results.jsonl").read_text().splitlines():

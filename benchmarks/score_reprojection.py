@@ -19,24 +19,21 @@ import sys
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 
-from lsgsfw.data import load_dataset
-from lsgsfw.eval.records import RESULTS_FILE, load_records, write_records
-from lsgsfw.eval.reprojection import phase_reprojection_px
-from lsgsfw.geometry import pose_from_qvec_tvec
-from lsgsfw.plugin import get_plugin_system
+sys.path.insert(0, str(Path(__file__).parent))
+from phase23_cases import load_run  # noqa: E402
+
+from lsgsfw.eval.records import RESULTS_FILE, load_records, write_records  # noqa: E402
+from lsgsfw.eval.reprojection import phase_reprojection_px  # noqa: E402
+from lsgsfw.geometry import pose_from_qvec_tvec  # noqa: E402
 
 
 def score_run(run_dir: Path) -> tuple[int, list[float]]:
     """(records newly scored, final-phase errors in px of all scored records) of one run directory."""
-    cfg = OmegaConf.load(run_dir / "run_config.yaml")
     records = load_records(run_dir / RESULTS_FILE)
     todo = [r for r in records if r.get("gt") and any((p or {}).get("reprojection_px") is None for p in r["phases"].values())]
     if todo:
-        dataset = load_dataset(cfg.dataset)
-        scene = dataset.load_scene()
-        renderer = get_plugin_system().registry.create("renderer", cfg.renderer)
+        _, dataset, scene, renderer = load_run(run_dir)
         views = {view.name: view for view in dataset.queries}
         for record in todo:
             view = views.get(record["name"])

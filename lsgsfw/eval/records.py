@@ -132,14 +132,14 @@ def make_record(
         return pose.detach().double() if torch.is_tensor(pose) else torch.as_tensor(np.asarray(pose, dtype=np.float64))
 
     gt = None if gt_cam_from_world is None else as_tensor(gt_cam_from_world)
+    pixels_of = {str(phase): value for phase, value in (reprojection_px or {}).items()}
     phases = {}
     for phase, pose in sorted((phase_poses or {}).items(), key=lambda item: int(item[0])):
         pose = as_tensor(pose)
         qvec, tvec = pose_to_qvec_tvec(pose)
         rot, center = pose_errors(pose, gt) if gt is not None else (None, None)
-        pixels = (reprojection_px or {}).get(phase, (reprojection_px or {}).get(str(phase)))
         phases[str(phase)] = {"qvec": qvec, "tvec": tvec, "rotation_error_deg": rot, "center_error": center,
-                              "reprojection_px": pixels}
+                              "reprojection_px": pixels_of.get(str(phase))}
     gt_entry = None
     if gt is not None:
         qvec, tvec = pose_to_qvec_tvec(gt)

@@ -49,6 +49,8 @@ class PnPSolution:
     cam_from_world: torch.Tensor  # [4, 4] float64
     num_inliers: int
     inliers: np.ndarray  # [M] bool over the correspondences
+    points_world: np.ndarray  # [M, 3] the correspondences it was solved from
+    pixels: np.ndarray  # [M, 2]
 
 
 def solve_pnp(points_world: np.ndarray, pixels: np.ndarray, camera: Camera, threshold_px: float, iterations: int,
@@ -88,4 +90,4 @@ def solve_pnp(points_world: np.ndarray, pixels: np.ndarray, camera: Camera, thre
     reprojected = projected[:, :2] / np.where(in_front, projected[:, 2], 1.0)[:, None] * np.diag(K)[:2] + K[:2, 2]
     errors = np.linalg.norm(reprojected - image_points, axis=1)
     inliers = in_front & (errors < threshold_px)
-    return PnPSolution(pose, int(inliers.sum()), inliers)
+    return PnPSolution(pose, int(inliers.sum()), inliers, points_world, pixels)

@@ -61,11 +61,9 @@ class PnPSearcher(Searcher):
         return self._query_features[1]
 
     def _solve(self, query: torch.Tensor, camera: Camera, render: RenderOutput, render_camera: Camera,
-               render_cam_from_world: torch.Tensor, photo: torch.Tensor | None = None
-               ) -> tuple[PnPSolution | None, dict[str, Any], np.ndarray, np.ndarray]:
+               render_cam_from_world: torch.Tensor, photo: torch.Tensor | None = None) -> tuple[PnPSolution | None, dict[str, Any]]:
         """PnP from matches of the query with ``photo`` ``[H, W, 3]`` (when given) or the render, both
-        at ``render_cam_from_world``, lifted with the render's depth: (solution, info, the lifted
-        correspondences' world points ``[M, 3]`` and query pixels ``[M, 2]``)."""
+        at ``render_cam_from_world``, lifted with the render's depth."""
         cfg = self.cfg
         query_xy, query_desc = self._features_of_query(query)
         reference = photo if photo is not None else render.rgb
@@ -73,17 +71,16 @@ class PnPSearcher(Searcher):
         pairs = match_descriptors(query_desc, ref_desc, cfg.ratio, cfg.mutual)  # [M, 2] (query, ref)
         info: dict[str, Any] = {"num_matches": int(len(pairs)), "reference": "photo" if photo is not None else "render"}
         if len(pairs) < cfg.min_inliers:
-            return None, info, np.zeros((0, 3)), np.zeros((0, 2))
+            return None, info
         points_world, valid = lift_to_world(ref_xy[pairs[:, 1]], render.depth, render.alpha, render_camera, render_cam_from_world, cfg.min_alpha,
                                              cfg.max_depth_step)
-        pixels = query_xy[pairs[valid, 0]]
         info["num_lifted"] = int(valid.sum())
         threshold = cfg.ransac_threshold_px * camera.width / 320.0
-        solution = solve_pnp(points_world, pixels, camera, threshold, cfg.ransac_iterations, cfg.ransac_confidence, cfg.seed)
+        solution = solve_pnp(points_world, query_xy[pairs[valid, 0]], camera, threshold, cfg.ransac_iterations, cfg.ransac_confidence, cfg.seed)
         info["num_inliers"] = 0 if solution is None else solution.num_inliers
         if solution is None or solution.num_inliers < cfg.min_inliers:
-            return None, info, points_world, pixels
-        return solution, info, points_world, pixels
+            return None, info
+        return solution, info
 
     def pose_check(self, query: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor, scene: GaussianScene,
                    renderer: Renderer) -> PoseCheck | None:
@@ -93,12 +90,12 @@ class PnPSearcher(Searcher):
         with torch.no_grad():
             render = renderer.render(scene, camera, pose.to(device=scene.means.device, dtype=scene.dtype))
         render = RenderOutput(render.rgb.detach().cpu(), render.depth.detach().cpu(), render.alpha.detach().cpu())
-        solution, _, points_world, pixels = self._solve(query.detach().cpu(), camera, render, camera, pose.cpu())
+        solution, _ = self._solve(query.detach().cpu(), camera, render, camera, pose.cpu())
         if solution is None:
             return None
         keep = solution.inliers
-        return PoseCheck(torch.from_numpy(points_world[keep]).double(), torch.from_numpy(pixels[keep]).double(), camera,
-                         solution.cam_from_world)
+        return PoseCheck(torch.from_numpy(solution.points_world[keep]).double(), torch.from_numpy(solution.pixels[keep]).double(),
+                         camera, solution.cam_from_world)
 
     def _photometric_loss(self, query: torch.Tensor, camera: Camera, cam_from_world: torch.Tensor, scene: GaussianScene, renderer: Renderer) -> float:
         small = camera.scaled(self.cfg.loss_scale)
@@ -111,15 +108,15 @@ class PnPSearcher(Searcher):
         """Raises ValueError when too few correspondences support a pose (the candidate gives none)."""
         cfg = self.cfg
         photo = problem.ref_image  # given on every candidate with reference=photo, or on the pipeline's retry
-        solution, info, _, _ = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera,
-                                           problem.ref_cam_from_world.double(), photo)
+        solution, info = self._solve(problem.query, problem.camera, problem.ref_render, problem.ref_camera,
+                                     problem.ref_cam_from_world.double(), photo)
         if solution is None:
             raise ValueError(f"PnP: too few correspondences ({info}) for at least {cfg.min_inliers} inliers")
         rounds = [info]
         for _ in range(cfg.rounds - 1):  # re-render where the query is and match again
             with torch.no_grad():
                 render = renderer.render(scene, problem.camera, solution.cam_from_world.to(scene.dtype))
-            better, info, _, _ = self._solve(problem.query, problem.camera, render, problem.camera, solution.cam_from_world)
+            better, info = self._solve(problem.query, problem.camera, render, problem.camera, solution.cam_from_world)
             rounds.append(info)
             if better is None or better.num_inliers < solution.num_inliers // 2:
                 break
