@@ -343,13 +343,18 @@ def composite_forward(tile_start, fragments, background, tile_size, tiles_x, til
                 next_trans = tr * (one - alpha)
                 ends = live & (next_trans <= t_min)
                 use = live & (next_trans > t_min)
-                w = alpha * tr if use else zero
+                # every field is stored unconditionally, as arithmetic on selects of values not loaded here: a
+                # select of the loaded value becomes a masked store, which is slow on AMD Zen (2.x this loop)
+                taken = alpha if use else zero
+                w = taken * tr
                 st[F_R + j] += w * col_r
                 st[F_G + j] += w * col_g
                 st[F_B + j] += w * col_b
                 st[F_D + j] += w * depth
-                st[F_TRANS + j] = next_trans if use else tr
-                st[F_STOP + j] = k_real if ends else stop
+                st[F_TRANS + j] = tr * (one - taken)  # next_trans where used, tr (times 1) elsewhere
+                # k where the fragment ends the pixel, else stop (exact: small integers); a min or select with
+                # the loaded stop would become a masked store again
+                st[F_STOP + j] = stop - (stop - k_real) * (one if ends else zero)
             if k % 16 == 15:  # checked now and then: a sum in the loop slows it
                 done = True
                 for p in range(pixels):
@@ -460,7 +465,7 @@ def _backward_tile(t, tile_start, fragments, background, tile_size, tiles_x, til
             s_xx += d_sigma * dx * dx
             s_xy += d_sigma * dx * dy
             s_yy += d_sigma * dy * dy
-            st[B_TRANS + j] = tr * keep if live else tr
+            st[B_TRANS + j] = tr * (keep if live else one)  # no select of the loaded tr: see composite_forward
         # d = pixel - mean: d sigma / d mean = -(conic d)
         grad_listed[e, 0], grad_listed[e, 1] = -(a * s_x + bb * s_y), -(bb * s_x + c * s_y)
         grad_listed[e, 2], grad_listed[e, 3], grad_listed[e, 4] = half * s_xx, s_xy, half * s_yy
