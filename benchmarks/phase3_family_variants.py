@@ -53,6 +53,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--split", choices=("dev", "report"), default="dev")
     parser.add_argument("--variant", action="append", default=None, help="refiner overrides, e.g. 'standardize_window=9'")
     parser.add_argument("--presets", default="", help="comma-separated presets (default: all found)")
+    parser.add_argument("--refine-photos", type=int, default=None,
+                        help="hand the refiner this many database photos nearest to the start pose (default: each run's setting)")
     args = parser.parse_args(argv)
     if not args.family.is_dir():
         parser.exit(2, f"phase3_family_variants.py: {args.family} is not a directory\n")
@@ -66,7 +68,7 @@ def main(argv: list[str]) -> int:
     print_machine()
     by_preset: dict[str, dict[str, list[dict]]] = {}
     for preset, run in runs:
-        rows, _, _ = refine_run(run, variants)
+        rows, _, _ = refine_run(run, variants, refine_photos=args.refine_photos)
         for label, arm_rows in rows.items():
             by_preset.setdefault(preset, {}).setdefault(label, []).extend(arm_rows)
     labels = [variant or "run config" for variant in variants]

@@ -68,6 +68,10 @@ class LaplacianRefinerConfig:
     # the share of the pixels seen by two or more of those photos that enters the term: those where the
     # photos' warps agree best (where they disagree, the map's depth is wrong there); 1: every pixel
     reference_consistent_share: float = 1.0
+    # the share of the mask's pixels, among those the nearest database photos see, that leaves the loss at each
+    # level's start: where the render there disagrees most with those photos warped in through the map's depth
+    # (both at the same pose, so the disagreement is the map's error there, not the pose's); 0 keeps them all
+    reference_mask_share: float = 0.0
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
     # neighbourhood; the same value and gradient in less time); false: the tensor version
     compiled_loss: bool = True

@@ -121,6 +121,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.standardize_floor must be >= 0, got {self.cfg.standardize_floor}")
         if not self.cfg.reference_weight >= 0:
             raise ValueError(f"refiner.reference_weight must be >= 0, got {self.cfg.reference_weight}")
+        if not 0.0 <= self.cfg.reference_mask_share < 1.0:
+            raise ValueError(f"refiner.reference_mask_share must be in [0, 1), got {self.cfg.reference_mask_share}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
             raise ValueError(f"refiner.reference_consistent_share must be in (0, 1], got {self.cfg.reference_consistent_share}")
         if not self.cfg.residual_scale > 0:
@@ -161,13 +163,14 @@ class LaplacianRefiner(Refiner):
         optimizer, scheduler = self._optimizer(pose)
         progress = Progress()
         levels = self._levels(query.detach(), camera)
-        photos = ReferencePhotos(list(references)) if references and self.cfg.reference_weight > 0 else None
+        uses_photos = self.cfg.reference_weight > 0 or self.cfg.reference_mask_share > 0
+        photos = ReferencePhotos(list(references)) if references and uses_photos else None
         for index, level in enumerate(levels):
-            start = self._start_level(level, index, pose, scene, renderer, render_dtype, progress)
+            start = self._start_level(level, index, pose, scene, renderer, render_dtype, progress, photos)
             if start is None:
                 break
             self._optimize_level(level, start, index == len(levels) - 1, pose, optimizer, scheduler, scene, renderer, render_dtype,
-                                 progress, photos)
+                                 progress, photos if self.cfg.reference_weight > 0 else None)
             if progress.broken:
                 break
         return self._result(init, init_cam_from_world.dtype, pose, progress, start_time)
@@ -195,7 +198,8 @@ class LaplacianRefiner(Refiner):
             levels.append(Level(level_query, level_camera, split[index]))
         return levels
 
-    def _start_level(self, level: Level, index: int, pose: PoseParameters, scene, renderer, render_dtype, progress: Progress) -> LevelStart | None:
+    def _start_level(self, level: Level, index: int, pose: PoseParameters, scene, renderer, render_dtype, progress: Progress,
+                     photos: ReferencePhotos | None = None) -> LevelStart | None:
         """Step 1: render at the level's initial pose; the mask (and, at the first level, the
         translation unit) come from it. None when that render is not finite."""
         with torch.no_grad():
@@ -207,6 +211,8 @@ class LaplacianRefiner(Refiner):
             if index == 0:
                 pose.calibrate(first.depth, first.alpha)
             weights, info = self.mask.select(first.rgb, first.alpha)
+            if photos is not None and self.cfg.reference_mask_share > 0 and weights.fixed:
+                weights = self._agreeing_pixels(first, pose.pose(), level, weights, info, photos)
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
@@ -222,6 +228,38 @@ class LaplacianRefiner(Refiner):
             start.pixels = (MaskedPixels(start.weights.weights, start.query) if window == 0 else
                             LocalStandardizedL1(start.weights.weights, start.query, window, self.cfg.standardize_floor))
         return start
+
+    def _agreeing_pixels(self, first: RenderOutput, cam_from_world: torch.Tensor, level: Level, weights: PixelWeights,
+                         info: dict, photos: ReferencePhotos) -> PixelWeights:
+        """``weights`` without the ``refiner.reference_mask_share`` of its pixels seen by the reference
+        photos where the level's first render ``first`` disagrees most with them, each photo warped in
+        through the rendered depth at the same pose ``cam_from_world`` ``[4, 4]`` and both standardised
+        over the pixels they share: what differs there is the map (its colours, blur, holes or depth),
+        not the pose. Pixels no photo sees keep their weight. Records ``reference_mask_dropped``."""
+        rgb, dtype = first.rgb, first.rgb.dtype
+        rays, references = photos.at(level.camera, dtype, rgb.device)
+        selected = weights.weights > 0
+        total = torch.zeros_like(weights.weights)
+        seen = torch.zeros_like(weights.weights)
+        for reference in references:
+            warped, inside = warp_reference(reference, rays, first.depth, cam_from_world.to(rays.dtype))
+            overlap = (selected & inside).to(dtype)
+            if float(overlap.sum()) < MIN_OVERLAP * float(selected.sum()):
+                continue
+            overlap = overlap / overlap.sum()
+            difference = (standardize(rgb, overlap) - standardize(warped.to(dtype), overlap)).abs().mean(-1)
+            total += difference * (overlap > 0)
+            seen += (overlap > 0).to(dtype)
+        covered = seen > 0
+        if not bool(covered.any()):
+            info["reference_mask_dropped"] = 0.0
+            return weights
+        disagreement = total / seen.clamp_min(1.0)
+        threshold = torch.quantile(disagreement[covered].float(), 1.0 - self.cfg.reference_mask_share)
+        drop = covered & (disagreement > threshold.to(dtype))
+        kept = weights.weights * (~drop).to(dtype)
+        info["reference_mask_dropped"] = float(drop.sum()) / float(selected.sum())
+        return PixelWeights(kept / kept.sum())
 
     def _compiled_loss_applies(self, start: LevelStart, query: torch.Tensor) -> bool:
         """Does a compiled loss compute this level's loss (:mod:`.standardized_l1` with the whole mask's

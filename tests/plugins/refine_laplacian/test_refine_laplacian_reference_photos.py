@@ -131,3 +131,78 @@ def test_bad_reference_settings_are_clear_errors():
         LaplacianRefiner(LaplacianRefinerConfig(reference_weight=-1.0))
     with pytest.raises(ValueError, match="reference_consistent_share"):
         LaplacianRefiner(LaplacianRefinerConfig(reference_consistent_share=0.0))
+
+
+class ShiftedOnTheRight(ColourShiftedMap):
+    """A test double for a map that is right except on the right third of every image, where its
+    texture is drawn ``shift`` units to the side (wrong colours over the right geometry)."""
+
+    def render(self, scene, camera, cam_from_world, background=None):
+        true = MockRenderer.render(self, scene, camera, cam_from_world, background)
+        shifted = super().render(scene, camera, cam_from_world, background)
+        rgb = true.rgb.clone()
+        rgb[..., 2 * camera.width // 3:, :] = shifted.rgb[..., 2 * camera.width // 3:, :]
+        true.rgb = rgb
+        return true
+
+
+def _photos_around(camera):
+    return [_view(name, camera, look_at(torch.tensor(center), torch.tensor([0.2, 0.4, 0.0])))
+            for name, center in (("left", [-0.1, -1.6, 2.6]), ("right", [0.7, -1.6, 2.6]), ("behind", [0.3, -2.0, 2.7]))]
+
+
+def test_reference_mask_drops_the_pixels_where_the_map_disagrees_with_the_photos():
+    from lsgsfw_plugins.refine_laplacian.masks.base import PixelWeights, normalized
+    from lsgsfw_plugins.refine_laplacian.reference_photos import ReferencePhotos
+    from lsgsfw_plugins.refine_laplacian.refiner import Level
+
+    case = plane_refine_case()
+    camera = case.camera
+    # at a wrong pose: render and warped photos share that pose, so what differs is the map, not the pose
+    render = ShiftedOnTheRight(shift=0.15).render(None, camera, case.init_cam_from_world)
+    weights = PixelWeights(normalized(render.alpha > 0.5, torch.float32))
+    refiner = LaplacianRefiner(LaplacianRefinerConfig(reference_mask_share=0.3))
+    info = {}
+    kept = refiner._agreeing_pixels(render, case.init_cam_from_world, Level(case.query, camera, 1), weights, info,
+                                    ReferencePhotos(_photos_around(camera)))
+    dropped = (weights.weights > 0) & (kept.weights == 0)
+    wrong = dropped[:, 2 * camera.width // 3:].float().mean()
+    right = dropped[:, : 2 * camera.width // 3].float().mean()
+    assert float(wrong) > 4 * float(right), (float(wrong), float(right))
+    assert 0.25 < info["reference_mask_dropped"] <= 0.31, info
+    assert abs(float(kept.weights.sum()) - 1.0) < 1e-6
+
+
+def test_reference_mask_keeps_the_refinement_off_a_map_region_with_wrong_colours():
+    case = plane_refine_case()
+    camera, gt = case.camera, case.gt_cam_from_world
+    wrong_map = ShiftedOnTheRight(shift=0.3)
+    config = dict(iterations=120, pyramid_levels=1, level_split=[], early_stopping=False, reference_weight=0.0,
+                  mask="alpha_valid")
+    plain = LaplacianRefiner(LaplacianRefinerConfig(**config)).refine(case.query, camera, case.init_cam_from_world, None,
+                                                                       wrong_map, references=_photos_around(camera))
+    masked = LaplacianRefiner(LaplacianRefinerConfig(reference_mask_share=0.4, **config)).refine(
+        case.query, camera, case.init_cam_from_world, None, wrong_map, references=_photos_around(camera))
+    plain_error = float(center_error(plain.cam_from_world, gt))
+    masked_error = float(center_error(masked.cam_from_world, gt))
+    assert masked_error < 0.5 * plain_error, (masked_error, plain_error)
+    assert 0.3 < masked.diagnostics["levels"][0]["reference_mask_dropped"] <= 0.41
+
+
+def test_without_photos_the_reference_mask_changes_nothing():
+    case = plane_refine_case()
+    config = dict(iterations=20, early_stopping=False)
+    alone = LaplacianRefiner(LaplacianRefinerConfig(**config)).refine(case.query, case.camera, case.init_cam_from_world,
+                                                                       None, MockRenderer())
+    share = LaplacianRefiner(LaplacianRefinerConfig(reference_mask_share=0.3, **config)).refine(
+        case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    assert torch.equal(alone.cam_from_world, share.cam_from_world)
+    assert "reference_mask_dropped" not in share.diagnostics["levels"][0]
+
+
+def test_bad_reference_mask_share_is_a_clear_error():
+    import pytest
+
+    for share in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="reference_mask_share"):
+            LaplacianRefiner(LaplacianRefinerConfig(reference_mask_share=share))
