@@ -42,6 +42,31 @@ def pixel_rays(camera: Camera, dtype: torch.dtype = torch.float64) -> torch.Tens
     return torch.stack([(x - camera.cx) / camera.fx, (y - camera.cy) / camera.fy, torch.ones_like(x)], -1)
 
 
+def _in_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor, cam_from_world: torch.Tensor):
+    """The query pixels' 3D points (``rays`` ``[h, w, 3]`` times the z-``depth`` ``[h, w]`` at the pose
+    ``cam_from_world`` ``[4, 4]``) in the reference camera: pixel coordinates ``u, v``, depth ``z``
+    ``[h, w]`` and whether each is in front and inside its image (one pixel inside the border, for
+    bilinear samples)."""
+    points_cam = rays * depth.to(rays.dtype)[..., None]
+    rotation, translation = cam_from_world[:3, :3], cam_from_world[:3, 3]
+    points_world = (points_cam - translation) @ rotation  # R^T (p - t), row vectors
+    ref_rotation, ref_translation = reference.cam_from_world[:3, :3], reference.cam_from_world[:3, 3]
+    points_ref = points_world @ ref_rotation.T + ref_translation
+    cam = reference.camera
+    u, v, in_front = project_to_pixels(points_ref, cam)
+    inside = in_front & (u >= 1.0) & (u <= cam.width - 1.0) & (v >= 1.0) & (v <= cam.height - 1.0)
+    return u, v, points_ref[..., 2], inside
+
+
+def _sample(image: torch.Tensor, u: torch.Tensor, v: torch.Tensor, width: int, height: int) -> torch.Tensor:
+    """``image`` ``[H, W, C]`` sampled bilinearly at pixel coordinates ``u, v`` ``[h, w]``: ``[h, w, C]``
+    (grid_sample's align_corners=False puts pixel centres at +0.5, as ours)."""
+    grid = torch.stack([2.0 * u / width - 1.0, 2.0 * v / height - 1.0], -1)
+    sampled = F.grid_sample(image.permute(2, 0, 1)[None], grid[None].to(image.dtype), mode="bilinear",
+                            padding_mode="border", align_corners=False)
+    return sampled[0].permute(1, 2, 0)
+
+
 def warp_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor,
                    cam_from_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The reference photo sampled at the query pixels' 3D points.
@@ -55,19 +80,19 @@ def warp_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.T
         ``[h, w, 3]`` warped colours and ``[h, w]`` bool: in front of the reference camera and inside
         its image (bilinear samples stay one pixel inside the border).
     """
-    points_cam = rays * depth.to(rays.dtype)[..., None]
-    rotation, translation = cam_from_world[:3, :3], cam_from_world[:3, 3]
-    points_world = (points_cam - translation) @ rotation  # R^T (p - t), row vectors
-    ref_rotation, ref_translation = reference.cam_from_world[:3, :3], reference.cam_from_world[:3, 3]
-    points_ref = points_world @ ref_rotation.T + ref_translation
-    cam = reference.camera
-    u, v, in_front = project_to_pixels(points_ref, cam)
-    inside = in_front & (u >= 1.0) & (u <= cam.width - 1.0) & (v >= 1.0) & (v <= cam.height - 1.0)
-    # grid_sample's align_corners=False puts pixel centres at +0.5, as ours
-    grid = torch.stack([2.0 * u / cam.width - 1.0, 2.0 * v / cam.height - 1.0], -1)
-    image = reference.image.permute(2, 0, 1)[None]  # [1, 3, h, w]
-    sampled = F.grid_sample(image, grid[None].to(image.dtype), mode="bilinear", padding_mode="border", align_corners=False)
-    return sampled[0].permute(1, 2, 0), inside
+    u, v, _, inside = _in_reference(reference, rays, depth, cam_from_world)
+    return _sample(reference.image, u, v, reference.camera.width, reference.camera.height), inside
+
+
+def visible_in_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor, cam_from_world: torch.Tensor,
+                         reference_depth: torch.Tensor, tolerance: float = 0.03) -> torch.Tensor:
+    """``[h, w]`` bool: the query pixels whose 3D point the reference photo sees, inside its image
+    and not behind the map's surface there (``reference_depth`` ``[H, W]``, the map's z-depth
+    rendered at the reference pose, by more than ``tolerance`` of it). Where the point is hidden,
+    the warp samples the occluder's colour: a disagreement that is not the map's error."""
+    u, v, z, inside = _in_reference(reference, rays, depth, cam_from_world)
+    seen = _sample(reference_depth.to(rays.dtype)[..., None], u, v, reference.camera.width, reference.camera.height)[..., 0]
+    return inside & (z <= seen * (1.0 + tolerance))
 
 
 class ReferencePhotos:

@@ -34,7 +34,7 @@ from .local_standardize import LocalStandardizedL1, standardize_locally
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
-from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
+from .reference_photos import MIN_OVERLAP, ReferencePhotos, visible_in_reference, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
 from .standardized_l1 import STD_EPS, MaskedPixels
 
@@ -212,7 +212,7 @@ class LaplacianRefiner(Refiner):
                 pose.calibrate(first.depth, first.alpha)
             weights, info = self.mask.select(first.rgb, first.alpha)
             if photos is not None and self.cfg.reference_mask_share > 0 and weights.fixed:
-                weights = self._agreeing_pixels(first, pose.pose(), level, weights, info, photos)
+                weights = self._agreeing_pixels(first, pose.pose(), level, weights, info, photos, scene, renderer)
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)
         progress.levels.append(info)
         query = level.query.to(render_dtype)
@@ -230,19 +230,25 @@ class LaplacianRefiner(Refiner):
         return start
 
     def _agreeing_pixels(self, first: RenderOutput, cam_from_world: torch.Tensor, level: Level, weights: PixelWeights,
-                         info: dict, photos: ReferencePhotos) -> PixelWeights:
+                         info: dict, photos: ReferencePhotos, scene=None, renderer: Renderer | None = None) -> PixelWeights:
         """``weights`` without the ``refiner.reference_mask_share`` of its pixels seen by the reference
         photos where the level's first render ``first`` disagrees most with them, each photo warped in
         through the rendered depth at the same pose ``cam_from_world`` ``[4, 4]`` and both standardised
         over the pixels they share: what differs there is the map (its colours, blur, holes or depth),
-        not the pose. Pixels no photo sees keep their weight. Records ``reference_mask_dropped``."""
+        not the pose. With a ``renderer``, the map is rendered at each photo's pose and the points it
+        hides there are left out of that photo's comparison (an occluder's colour is no map error).
+        Pixels no photo sees keep their weight. Records ``reference_mask_dropped``."""
         rgb, dtype = first.rgb, first.rgb.dtype
         rays, references = photos.at(level.camera, dtype, rgb.device)
         selected = weights.weights > 0
         total = torch.zeros_like(weights.weights)
         seen = torch.zeros_like(weights.weights)
         for reference in references:
-            warped, inside = warp_reference(reference, rays, first.depth, cam_from_world.to(rays.dtype))
+            query_pose = cam_from_world.to(rays.dtype)
+            warped, inside = warp_reference(reference, rays, first.depth, query_pose)
+            if renderer is not None:
+                reference_depth = renderer.render(scene, reference.camera, reference.cam_from_world.to(dtype)).depth
+                inside = visible_in_reference(reference, rays, first.depth, query_pose, reference_depth)
             overlap = (selected & inside).to(dtype)
             if float(overlap.sum()) < MIN_OVERLAP * float(selected.sum()):
                 continue
