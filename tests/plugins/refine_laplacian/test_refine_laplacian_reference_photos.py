@@ -223,3 +223,21 @@ def test_points_hidden_in_the_reference_view_are_not_visible():
     assert not seen[:, : camera.width // 2 - 1].any()
     assert seen[2:-2, camera.width // 2 + 1: -2].all()
     assert open_view[2:-2, 2:-2].all()
+
+
+def test_reference_mask_on_the_coarse_levels_only():
+    import pytest
+
+    case = plane_refine_case()
+    config = dict(iterations=12, early_stopping=False, reference_weight=0.0, reference_mask_share=0.3, pyramid_levels=2,
+                  level_split=[])
+    photos = _photos_around(case.camera)
+    every = LaplacianRefiner(LaplacianRefinerConfig(**config)).refine(
+        case.query, case.camera, case.init_cam_from_world, None, ShiftedOnTheRight(0.15), references=photos)
+    coarse = LaplacianRefiner(LaplacianRefinerConfig(reference_mask_levels="coarse", **config)).refine(
+        case.query, case.camera, case.init_cam_from_world, None, ShiftedOnTheRight(0.15), references=photos)
+    assert all("reference_mask_dropped" in level for level in every.diagnostics["levels"])
+    levels = coarse.diagnostics["levels"]
+    assert "reference_mask_dropped" in levels[0] and "reference_mask_dropped" not in levels[1]
+    with pytest.raises(ValueError, match="reference_mask_levels"):
+        LaplacianRefiner(LaplacianRefinerConfig(reference_mask_levels="finest"))
