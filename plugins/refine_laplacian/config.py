@@ -72,7 +72,7 @@ class LaplacianRefinerConfig:
     # level's start: where the render there disagrees most with those photos warped in through the map's depth
     # (both at the same pose, so the disagreement is the map's error there, not the pose's); 0 keeps them all
     reference_mask_share: float = 0.0
-    # the pyramid levels whose mask drops them: all, or coarse (all but the finest)
+    # the pyramid levels whose mask drops them: all, coarse (all but the finest) or finest
     reference_mask_levels: str = "all"
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
     # neighbourhood; the same value and gradient in less time); false: the tensor version

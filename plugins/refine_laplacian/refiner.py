@@ -121,8 +121,8 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.standardize_floor must be >= 0, got {self.cfg.standardize_floor}")
         if not self.cfg.reference_weight >= 0:
             raise ValueError(f"refiner.reference_weight must be >= 0, got {self.cfg.reference_weight}")
-        if self.cfg.reference_mask_levels not in ("all", "coarse"):
-            raise ValueError(f"refiner.reference_mask_levels must be 'all' or 'coarse', got {self.cfg.reference_mask_levels!r}")
+        if self.cfg.reference_mask_levels not in ("all", "coarse", "finest"):
+            raise ValueError(f"refiner.reference_mask_levels must be 'all', 'coarse' or 'finest', got {self.cfg.reference_mask_levels!r}")
         if not 0.0 <= self.cfg.reference_mask_share < 1.0:
             raise ValueError(f"refiner.reference_mask_share must be in [0, 1), got {self.cfg.reference_mask_share}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
@@ -214,7 +214,7 @@ class LaplacianRefiner(Refiner):
                 pose.calibrate(first.depth, first.alpha)
             weights, info = self.mask.select(first.rgb, first.alpha)
             finest = index == self.cfg.pyramid_levels - 1
-            masks_level = self.cfg.reference_mask_levels == "all" or not finest
+            masks_level = {"all": True, "coarse": not finest, "finest": finest}[self.cfg.reference_mask_levels]
             if photos is not None and self.cfg.reference_mask_share > 0 and weights.fixed and masks_level:
                 weights = self._agreeing_pixels(first, pose.pose(), level, weights, info, photos, scene, renderer)
         info.update(size=[level.camera.width, level.camera.height], iterations=level.iterations)

@@ -225,7 +225,7 @@ def test_points_hidden_in_the_reference_view_are_not_visible():
     assert open_view[2:-2, 2:-2].all()
 
 
-def test_reference_mask_on_the_coarse_levels_only():
+def test_reference_mask_on_some_levels_only():
     import pytest
 
     case = plane_refine_case()
@@ -239,5 +239,9 @@ def test_reference_mask_on_the_coarse_levels_only():
     assert all("reference_mask_dropped" in level for level in every.diagnostics["levels"])
     levels = coarse.diagnostics["levels"]
     assert "reference_mask_dropped" in levels[0] and "reference_mask_dropped" not in levels[1]
+    finest = LaplacianRefiner(LaplacianRefinerConfig(reference_mask_levels="finest", **config)).refine(
+        case.query, case.camera, case.init_cam_from_world, None, ShiftedOnTheRight(0.15), references=photos)
+    levels = finest.diagnostics["levels"]
+    assert "reference_mask_dropped" not in levels[0] and "reference_mask_dropped" in levels[1]
     with pytest.raises(ValueError, match="reference_mask_levels"):
-        LaplacianRefiner(LaplacianRefinerConfig(reference_mask_levels="finest"))
+        LaplacianRefiner(LaplacianRefinerConfig(reference_mask_levels="middle"))
