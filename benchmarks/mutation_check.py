@@ -137,6 +137,20 @@ BREAKS = (
           "rays = pixel_ray_camera(pixels, camera)\n    return pixels, rays / rays.norm(dim=-1, keepdim=True) * depth[rows, cols][:, None]"),),
         (REPROJECTION_TEST,),
     ),
+    Break(
+        "compositing_stop_when_used",
+        "the compiled forward records a pixel's stop at every fragment it uses, not at the one that ends it",
+        (("plugins/renderer_compiled/raster_kernels.py", "st[F_STOP + j] = stop - (stop - k_real) * (one if ends else zero)",
+          "st[F_STOP + j] = stop - (stop - k_real) * (one if use else zero)"),),
+        ("tests/plugins/renderer_compiled/test_renderer_compiled_vs_reference.py",),
+    ),
+    Break(
+        "reference_visibility_inverted",
+        "the reference mask counts as seen the points behind the map's surface in the photo's view",
+        (("plugins/refine_laplacian/reference_photos.py", "return inside & (z <= seen * (1.0 + tolerance))",
+          "return inside & (z >= seen * (1.0 + tolerance))"),),
+        ("tests/plugins/refine_laplacian/test_refine_laplacian_reference_photos.py",),
+    ),
 )
 
 
