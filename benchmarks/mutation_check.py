@@ -147,8 +147,8 @@ BREAKS = (
     Break(
         "reference_visibility_inverted",
         "the reference mask counts as seen the points behind the map's surface in the photo's view",
-        (("plugins/refine_laplacian/reference_photos.py", "return inside & (z <= seen * (1.0 + tolerance))",
-          "return inside & (z >= seen * (1.0 + tolerance))"),),
+        (("plugins/refine_laplacian/reference_photos.py", "inside = inside & (z <= surface * (1.0 + tolerance))",
+          "inside = inside & (z >= surface * (1.0 + tolerance))"),),
         ("tests/plugins/refine_laplacian/test_refine_laplacian_reference_photos.py",),
     ),
 )

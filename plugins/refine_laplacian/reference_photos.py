@@ -67,32 +67,29 @@ def _sample(image: torch.Tensor, u: torch.Tensor, v: torch.Tensor, width: int, h
     return sampled[0].permute(1, 2, 0)
 
 
-def warp_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor,
-                   cam_from_world: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def warp_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor, cam_from_world: torch.Tensor,
+                   reference_depth: torch.Tensor | None = None, tolerance: float = 0.03) -> tuple[torch.Tensor, torch.Tensor]:
     """The reference photo sampled at the query pixels' 3D points.
 
     Args:
         rays: ``[h, w, 3]`` query pixel rays (:func:`pixel_rays` of the query camera).
         depth: ``[h, w]`` z-depth of each query pixel (the map's expected depth).
         cam_from_world: ``[4, 4]`` query pose; the warp is differentiable in it.
+        reference_depth: ``[H, W]`` the map's z-depth rendered at the reference pose, or None. Given, a
+            point more than ``tolerance`` of it behind the map's surface there does not count as seen:
+            the warp samples the occluder's colour there, a disagreement that is not the map's error.
 
     Returns:
         ``[h, w, 3]`` warped colours and ``[h, w]`` bool: in front of the reference camera and inside
-        its image (bilinear samples stay one pixel inside the border).
+        its image (bilinear samples stay one pixel inside the border), and not hidden in it when
+        ``reference_depth`` is given.
     """
-    u, v, _, inside = _in_reference(reference, rays, depth, cam_from_world)
-    return _sample(reference.image, u, v, reference.camera.width, reference.camera.height), inside
-
-
-def visible_in_reference(reference: ReferencePhoto, rays: torch.Tensor, depth: torch.Tensor, cam_from_world: torch.Tensor,
-                         reference_depth: torch.Tensor, tolerance: float = 0.03) -> torch.Tensor:
-    """``[h, w]`` bool: the query pixels whose 3D point the reference photo sees, inside its image
-    and not behind the map's surface there (``reference_depth`` ``[H, W]``, the map's z-depth
-    rendered at the reference pose, by more than ``tolerance`` of it). Where the point is hidden,
-    the warp samples the occluder's colour: a disagreement that is not the map's error."""
     u, v, z, inside = _in_reference(reference, rays, depth, cam_from_world)
-    seen = _sample(reference_depth.to(rays.dtype)[..., None], u, v, reference.camera.width, reference.camera.height)[..., 0]
-    return inside & (z <= seen * (1.0 + tolerance))
+    cam = reference.camera
+    if reference_depth is not None:
+        surface = _sample(reference_depth.to(rays.dtype)[..., None], u, v, cam.width, cam.height)[..., 0]
+        inside = inside & (z <= surface * (1.0 + tolerance))
+    return _sample(reference.image, u, v, cam.width, cam.height), inside
 
 
 class ReferencePhotos:

@@ -34,7 +34,7 @@ from .local_standardize import LocalStandardizedL1, standardize_locally
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
-from .reference_photos import MIN_OVERLAP, ReferencePhotos, visible_in_reference, warp_reference
+from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
 from .standardized_l1 import STD_EPS, MaskedPixels
 
@@ -247,12 +247,11 @@ class LaplacianRefiner(Refiner):
         selected = weights.weights > 0
         total = torch.zeros_like(weights.weights)
         seen = torch.zeros_like(weights.weights)
+        query_pose = cam_from_world.to(rays.dtype)
         for reference in references:
-            query_pose = cam_from_world.to(rays.dtype)
-            warped, inside = warp_reference(reference, rays, first.depth, query_pose)
-            if renderer is not None:
-                reference_depth = renderer.render(scene, reference.camera, reference.cam_from_world.to(dtype)).depth
-                inside = visible_in_reference(reference, rays, first.depth, query_pose, reference_depth)
+            reference_depth = (None if renderer is None else
+                               renderer.render(scene, reference.camera, reference.cam_from_world.to(dtype)).depth)
+            warped, inside = warp_reference(reference, rays, first.depth, query_pose, reference_depth)
             overlap = (selected & inside).to(dtype)
             if float(overlap.sum()) < MIN_OVERLAP * float(selected.sum()):
                 continue

@@ -209,8 +209,6 @@ def test_bad_reference_mask_share_is_a_clear_error():
 
 
 def test_points_hidden_in_the_reference_view_are_not_visible():
-    from lsgsfw_plugins.refine_laplacian.reference_photos import visible_in_reference
-
     camera = tiny_camera(32, 24)
     renderer = MockRenderer()
     pose = look_at(torch.tensor([0.3, -1.6, 2.6]), torch.tensor([0.2, 0.4, 0.0]))
@@ -218,8 +216,8 @@ def test_points_hidden_in_the_reference_view_are_not_visible():
     reference = ReferencePhoto("same place", query.rgb, camera, pose)
     occluded = query.depth.clone()
     occluded[:, : camera.width // 2] *= 0.5  # something nearer covers the left half of the reference view
-    seen = visible_in_reference(reference, pixel_rays(camera), query.depth, pose, occluded)
-    open_view = visible_in_reference(reference, pixel_rays(camera), query.depth, pose, query.depth)
+    _, seen = warp_reference(reference, pixel_rays(camera), query.depth, pose, occluded)
+    _, open_view = warp_reference(reference, pixel_rays(camera), query.depth, pose, query.depth)
     assert not seen[:, : camera.width // 2 - 1].any()
     assert seen[2:-2, camera.width // 2 + 1: -2].all()
     assert open_view[2:-2, 2:-2].all()
