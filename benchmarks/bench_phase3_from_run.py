@@ -31,6 +31,7 @@ from lsgsfw.config import EvalConfig
 from lsgsfw.data import load_dataset
 from lsgsfw.geometry import center_error, rotation_error_deg
 from lsgsfw.io.ply import read_ply
+from lsgsfw.map_order import MAP_ORDERS, map_in_order
 from lsgsfw.plugin import get_plugin_system
 from lsgsfw.reference_views import nearest_database_views
 from lsgsfw.runtime import configure_process
@@ -46,14 +47,15 @@ def parse_variant(text: str) -> dict:
 
 def refine_run(run_dir: Path, variants: list[str], *, limit: int = 0, renderer_names: list[str] | None = None,
                refiner_defaults: bool = False, map_path: Path | None = None, start_from: str = "phase2",
-               refine_photos: int | None = None, per_query: bool = False):
+               refine_photos: int | None = None, per_query: bool = False, map_order: str | None = None):
     """Refine the recorded Phase-2 (or true) poses of ``run_dir`` with each variant (and renderer):
     (rows per arm label, the arms, the renderers); a row holds ``rot``, ``ctr``, ``its``, ``s``,
     ``challenging`` and ``name`` of one query."""
     cfg = OmegaConf.load(run_dir / "run_config.yaml")
     refine_photos = refine_photos if refine_photos is not None else cfg.pipeline.get("refine_photos", 0)
     dataset = load_dataset(cfg.dataset)
-    scene = dataset.load_scene() if map_path is None else read_ply(map_path)
+    map_order = map_order or cfg.pipeline.get("map_order", "file")  # runs from before the setting kept the file's order
+    scene = map_in_order(dataset.load_scene() if map_path is None else read_ply(map_path), map_order)
     registry = get_plugin_system().registry
     renderers = ({"run config": registry.create("renderer", cfg.renderer)} if renderer_names is None
                  else {name: registry.create("renderer", OmegaConf.create({"name": name})) for name in renderer_names})
@@ -110,6 +112,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--refine-photos", type=int, default=None,
                         help="hand the refiner this many database photos nearest to the start pose (pipeline.refine_photos; "
                              "default: the run's setting)")
+    parser.add_argument("--map-order", choices=MAP_ORDERS, default=None,
+                        help="the map's Gaussians in this order (pipeline.map_order; default: the run's, file for older runs)")
     parser.add_argument("--per-query", action="store_true", help="print every query's errors per variant")
     args = parser.parse_args(argv)
     variants = args.variant if args.variant is not None else [""]
@@ -121,7 +125,8 @@ def main(argv: list[str]) -> int:
 
     rows, arms, renderers = refine_run(args.run_dir, variants, limit=args.limit, renderer_names=args.renderer,
                                        refiner_defaults=args.refiner_defaults, map_path=args.map, start_from=args.start,
-                                       refine_photos=args.refine_photos, per_query=args.per_query)
+                                       refine_photos=args.refine_photos, per_query=args.per_query,
+                                       map_order=args.map_order)
     thresholds = [tuple(t) for t in (cfg.eval.thresholds if "eval" in cfg else EvalConfig().thresholds)]
     for label, arm_rows in rows.items():
         print(f"\nvariant [{label}]")

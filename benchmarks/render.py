@@ -4,7 +4,9 @@ Default: a table over image sizes (160x120, 320x240, 640x480) and map sizes (10k
 Gaussians) on a procedural aerial scene (a ground slab of Gaussians with 3D clutter, SH degree 3,
 seen from above so that the whole map is in view), then a map-size check: maps of 100k and 1M
 Gaussians with the same density, both wider than the camera's footprint (the 100k map 1.5x), so
-that the camera sees the same patch (the same ~48k Gaussians) in both.
+that the camera sees the same patch (the same ~48k Gaussians) in both; each map is generated in random
+order (as a trainer leaves its Gaussians), then timed against itself along a Morton curve
+(``pipeline.map_order``).
 
     python benchmarks/render.py [--sizes 160x120 320x240] [--counts 10000 100000] [--repeat 5]
 
@@ -42,6 +44,7 @@ import torch
 
 from lsgsfw.geometry import apply_increment, look_at, pose_from_qvec_tvec
 from lsgsfw.interfaces import Renderer
+from lsgsfw.map_order import map_in_order
 from lsgsfw.runtime import configure_process, release_free_memory
 from lsgsfw.types import Camera, GaussianScene
 
@@ -253,12 +256,18 @@ def run_table(args) -> None:
     if args.scaling:
         print("\nmap-size check: same density, the camera sees the same patch (320x240)")
         camera, pose = aerial_view(320, 240)
-        for count in (100_000, 1_000_000):
+        for count in args.map_size_counts:
             side = MAP_SIZE_CHECK_SIDE * math.sqrt(count / 100_000)
-            scene = aerial_scene(count, side)
-            for name, r in time_views(renderers, scene, camera, pose, args.repeat, args.gradient).items():
+            unordered = aerial_scene(count, side)  # generated in random order, like a trainer's map
+            for name, r in time_views(renderers, unordered, camera, pose, args.repeat, args.gradient).items():
                 print(f"  map {count:>8} Gaussians, {name}: visible={r['visible']} fwd_ms={r['fwd_ms']:.1f} "
                       f"fwdbwd_ms={r['fwdbwd_ms']:.1f} peak_mb={r['peak_mb']:.0f}", flush=True)
+            ordered = map_in_order(unordered, "morton")
+            for name, renderer in renderers.items():  # pipeline.map_order: file against morton, interleaved
+                work = [view_workload(renderer, scene, camera, pose, args.gradient) for scene in (unordered, ordered)]
+                file_ms, morton_ms = (statistics.median(t) for t in run_times([w[1] for w in work], args.repeat))
+                print(f"    {name}, pipeline.map_order file / morton (interleaved): fwdbwd_ms={file_ms:.1f} / "
+                      f"{morton_ms:.1f} ({file_ms / morton_ms:.2f}x)", flush=True)
 
 
 def run_ply(args) -> None:
@@ -281,6 +290,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--sizes", nargs="+", default=["160x120", "320x240", "640x480"])
     parser.add_argument("--counts", nargs="+", type=int, default=[10_000, 100_000, 1_000_000])
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--map-size-counts", nargs="+", type=int, default=[100_000, 1_000_000],
+                        help="map sizes of the map-size check")
     parser.add_argument("--no-scaling", dest="scaling", action="store_false", help="skip the map-size check")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
     parser.add_argument("--allocator", choices=["keep", "default"], default="keep",

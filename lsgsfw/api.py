@@ -104,14 +104,13 @@ class Localizer:
         and the file readers, with the messages the command line prints.
         """
         from .data.database_check import readable_database
-        from .devices import pipeline_device
-        from .pipeline import build_stages, open_dataset, start_process
+        from .pipeline import build_stages, load_map, open_dataset, start_process
 
         cfg = compose_config(overrides)
         start_process(cfg)  # threads, allocator, seed: as `lsgsfw localize`, in the same order
         stages = build_stages(cfg)
         dataset = open_dataset(cfg)
-        scene = dataset.load_scene().to(pipeline_device(cfg.pipeline.device))
+        scene = load_map(dataset, cfg)
         dataset.database = readable_database(dataset.database)
         stages.retriever.build(dataset.database, scene=scene, renderer=stages.renderer, cache_dir=Path(cfg.cache_dir) / "retrieval")
         return cls(cfg, dataset, scene, stages)

@@ -49,6 +49,10 @@ class PipelineConfig:
     # keep: glibc keeps freed memory for reuse instead of page-faulting it back in every render
     # (lsgsfw/runtime.py; ~25 % of a 160x120 forward+backward); default: the C library's behaviour
     allocator: str = choice("keep", ("keep", "default"))
+    # morton: the map's Gaussians sorted along a Morton curve when loaded, so that those one view sees
+    # lie close in memory (lsgsfw/map_order.py; a 1M-Gaussian map renders 1.4x faster here, a 100k one
+    # ~1.05x); the poses do not change. file: as the PLY stores them
+    map_order: str = choice("morton", ("morton", "file"))
     relpose_min_confidence: float = 0.2  # below this the reference rotation is kept
     # A query whose final pose has a lower confidence (lsgsfw/verification.py: structure NCC of the
     # map rendered there against the query) is flagged as believed failed in results and report.

@@ -152,6 +152,13 @@ def open_dataset(cfg: DictConfig):
         raise ConfigError(_labelled(f"dataset={cfg.dataset.name}", error)) from error
 
 
+def load_map(dataset, cfg: DictConfig):
+    """The dataset's map as the pipeline renders it: in ``pipeline.map_order``, on ``pipeline.device``."""
+    from .map_order import map_in_order
+
+    return map_in_order(dataset.load_scene(), cfg.pipeline.map_order).to(pipeline_device(cfg.pipeline.device))
+
+
 def _labelled(label: str, error: Exception) -> str:
     """``label: error``, unless the message names the label already."""
     return str(error) if label in str(error) else f"{label}: {error}"
@@ -241,7 +248,7 @@ def run_localization(cfg: DictConfig) -> dict[str, Any]:
     dataset = open_dataset(cfg)
     queries = select_queries(dataset.queries, cfg.query.shard, cfg.query.num_shards, list(cfg.query.names), cfg.query.limit)
     device = pipeline_device(cfg.pipeline.device)
-    scene = dataset.load_scene().to(device)  # the renderer renders on the map's device
+    scene = load_map(dataset, cfg)  # the renderer renders on the map's device
     run_dir = Path(cfg.output_dir)
     results_path = run_dir / "results.jsonl"
     done = done_queries(load_records(results_path), retry_failed=cfg.query.retry_failed)
