@@ -21,6 +21,11 @@ class Renderer(ABC):
     """
 
     supported_devices: tuple[str, ...] = ("cpu",)
+    #: True where :meth:`render` also takes ``pixels`` (keyword, ``[H, W]`` or ``[B, H, W]`` bool): the
+    #: pixels the caller reads. The others may come back as the background (alpha 0, depth 0), which
+    #: saves their compositing; the wanted ones must be what a render without ``pixels`` gives. The
+    #: refiner passes its mask so to a renderer that declares it, and to no other.
+    renders_pixel_subsets: bool = False
 
     @abstractmethod
     def render(

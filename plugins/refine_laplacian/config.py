@@ -77,6 +77,9 @@ class LaplacianRefinerConfig:
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
     # neighbourhood; the same value and gradient in less time); false: the tensor version
     compiled_loss: bool = True
+    # hand the renderer the mask's pixels at every iteration: one that declares renders_pixel_subsets
+    # (renderer=compiled) composites only the tiles with one of them; the same poses. false: every pixel
+    render_mask_only: bool = True
     pyramid_levels: int = 2  # coarse-to-fine levels, each halving the resolution; the mask is chosen anew per level
     # relative share of the iterations per level, coarse to fine (one weight per level; the finest
     # level takes the rounding remainder); empty: the even split

@@ -67,6 +67,8 @@ class LevelStart:
     residual_scale: float = math.inf  # c of the log_l1 residual loss (inf: plain L1)
     # the compiled loss of the level (standardized_l1.py or local_standardize.py), where one computes it
     pixels: MaskedPixels | LocalStandardizedL1 | None = None
+    # [h, w] bool: the pixels the loss reads, handed to a renderer that renders only those (None: all)
+    wanted: torch.Tensor | None = None
 
 
 @dataclass
@@ -228,6 +230,8 @@ class LaplacianRefiner(Refiner):
             first_weights = start.weights.weights
             start.residual_scale = residual_scale(self._residual(first.rgb, start, first_weights), first_weights, self.cfg.residual_scale)
             info["residual_scale"] = start.residual_scale
+        if self.cfg.render_mask_only and start.weights.fixed and getattr(renderer, "renders_pixel_subsets", False):
+            start.wanted = start.weights.weights > 0
         if self._compiled_loss_applies(start, query):
             start.pixels = (MaskedPixels(start.weights.weights, start.query) if window == 0 else
                             LocalStandardizedL1(start.weights.weights, start.query, window, self.cfg.standardize_floor))
@@ -380,7 +384,10 @@ class LaplacianRefiner(Refiner):
             iteration = len(progress.losses)
             optimizer.zero_grad()
             current = pose.pose()
-            render = renderer.render(scene, level.camera, current.to(render_dtype))
+            if start.wanted is None:
+                render = renderer.render(scene, level.camera, current.to(render_dtype))
+            else:
+                render = renderer.render(scene, level.camera, current.to(render_dtype), pixels=start.wanted)
             loss = self._loss(render.rgb, start)
             if photos is not None:
                 reference_loss = self._reference_loss(render, current, level, start, photos)

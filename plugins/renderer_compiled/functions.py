@@ -145,23 +145,26 @@ def project_backward(proj: Projection, g_pairs: np.ndarray, poses: np.ndarray, v
 
 class RenderGaussians(torch.autograd.Function):
     """``(means [N, 3], quats [N, 4], scales [N, 3], opacities [N], sh [N, K, 3], poses [B, 4, 4],
-    background [3], view, dtype)`` -> ``rgb [B, H, W, 3]``, ``depth [B, H, W]``, ``alpha [B, H, W]`` in
-    ``dtype`` (the map's; the compositing kernels are specialised for it) and, without gradient, the
-    number of visible pairs (a 0-d int64 tensor). One autograd node for the whole render: the
+    background [3], view, dtype, needed_tiles)`` -> ``rgb [B, H, W, 3]``, ``depth [B, H, W]``, ``alpha [B, H,
+    W]`` in ``dtype`` (the map's; the compositing kernels are specialised for it) and, without gradient,
+    the number of visible pairs (a 0-d int64 tensor). ``needed_tiles`` (:func:`bin_pairs`; None: all)
+    leaves the other tiles as the background. One autograd node for the whole render: the
     kernels write the outputs and take their gradients, so no tensor code assembles either. Uses the
     SH bands that ``sh`` holds; gradients to the map, the poses and the background."""
 
     @staticmethod
-    def forward(ctx, means, quats, scales, opacities, sh, poses, background, view: View, dtype: torch.dtype):
+    def forward(ctx, means, quats, scales, opacities, sh, poses, background, view: View, dtype: torch.dtype,
+                needed_tiles: np.ndarray | None = None):
         with KERNEL_LOCK:
-            return RenderGaussians._forward(ctx, means, quats, scales, opacities, sh, poses, background, view, dtype)
+            return RenderGaussians._forward(ctx, means, quats, scales, opacities, sh, poses, background, view, dtype,
+                                            needed_tiles)
 
     @staticmethod
-    def _forward(ctx, means, quats, scales, opacities, sh, poses, background, view, dtype):
+    def _forward(ctx, means, quats, scales, opacities, sh, poses, background, view, dtype, needed_tiles):
         pose_np = _np(poses).astype(np.float64)
         proj = project(*(_np(t) for t in (means, quats, scales, opacities, sh)), pose_np, view)
         tile_start, listed_pair = bin_pairs(proj.means2d, proj.conics, proj.opacities, proj.depths, proj.extents,
-                                            proj.pose_index, pose_np.shape[0], view)
+                                            proj.pose_index, pose_np.shape[0], view, needed_tiles)
         real = _NUMPY_DTYPE[dtype]
         records = np.empty((proj.depths.shape[0], rk.FRAGMENT), real)
         rk.pair_records(proj.means2d, proj.conics, proj.opacities, proj.colors, proj.depths, records)
@@ -202,7 +205,7 @@ class RenderGaussians(torch.autograd.Function):
         pk.scatter_rows(grad_listed, listed_pair, g_pairs)
         gaussian_grads = any(ctx.needs_input_grad[:5])
         per_pair, d_pose = project_backward(proj, g_pairs, pose_np, view, gaussian_grads)
-        grads = [None] * 9
+        grads = [None] * 10
         for slot, rows in enumerate(per_pair):
             if ctx.needs_input_grad[slot]:
                 shape = ctx.shapes[slot]
@@ -234,17 +237,21 @@ def _pose_gradient(d_pose: np.ndarray, poses: np.ndarray) -> torch.Tensor:
 _NUMPY_DTYPE = {torch.float32: np.float32, torch.float64: np.float64}
 
 
-def bin_pairs(means2d, conics, opac2d, depths, extents, pose_index, num_poses: int, view: View):
-    """(tile_start ``[B tiles + 1]``, listed_pair ``[R]``): each tile's pairs front to back."""
+def bin_pairs(means2d, conics, opac2d, depths, extents, pose_index, num_poses: int, view: View,
+              needed_tiles: np.ndarray | None = None):
+    """(tile_start ``[B tiles + 1]``, listed_pair ``[R]``): each tile's pairs front to back; none in the
+    tiles where ``needed_tiles`` ``[B tiles]`` (uint8; None: all needed) is 0, so those render as the background."""
     tiles_x, tiles_y = view.tiles
     num_tiles = num_poses * tiles_x * tiles_y
+    if needed_tiles is None:
+        needed_tiles = np.ones(num_tiles, np.uint8)
     slots = np.empty(depths.shape[0], np.int64)
     rk.tile_slots(means2d, extents, view.tile_size, view.width, view.height, slots)
     slot_start = np.empty_like(slots)
     total = rk.slot_offsets(rk.depth_order(depths), slots, slot_start)
     tile_of, pair_of = np.empty(total, np.int64), np.empty(total, np.int64)
     rk.list_tiles(pose_index, means2d, conics, opac2d, extents, view.tile_size, tiles_x, tiles_y, view.width,
-                  view.height, slot_start, tile_of, pair_of)
+                  view.height, needed_tiles, slot_start, tile_of, pair_of)
     tile_start, listed_pair = np.empty(num_tiles + 1, np.int64), np.empty(total, np.int64)
     rk.sort_by_tile(tile_of, pair_of, num_tiles, tile_start, listed_pair)
     return tile_start, listed_pair[: tile_start[-1]]

@@ -126,12 +126,13 @@ def tile_slots(means2d, extents, tile_size, width, height, slots):
 
 
 @njit(cache=True, parallel=True)
-def list_tiles(pair_pose, means2d, conics, opac2d, extents, tile_size, tiles_x, tiles_y, width, height, slot_start,
-               tile_of, pair_of):
+def list_tiles(pair_pose, means2d, conics, opac2d, extents, tile_size, tiles_x, tiles_y, width, height, needed_tiles,
+               slot_start, tile_of, pair_of):
     """Slots ``slot_start[i] ..`` (as many as :func:`tile_slots` gave) of ``tile_of`` / ``pair_of [S]``: the
-    tiles that pair ``i`` reaches (its ellipse meets a pixel centre, :func:`_touches`), then -1 in
-    ``tile_of`` for the slots of its box that it does not reach. One pass over the pairs, in their order
-    (the slots may be in another: the caller orders them by depth)."""
+    needed tiles (``needed_tiles [B tiles]`` non-zero) that pair ``i`` reaches (its ellipse meets a pixel
+    centre, :func:`_touches`), then -1 in ``tile_of`` for the slots of its box that it does not reach or
+    that are not needed. One pass over the pairs, in their order (the slots may be in another: the caller
+    orders them by depth)."""
     per_image = tiles_x * tiles_y
     for i in prange(means2d.shape[0]):
         mx, my, a, b, c = means2d[i, 0], means2d[i, 1], conics[i, 0], conics[i, 1], conics[i, 2]
@@ -142,8 +143,9 @@ def list_tiles(pair_pose, means2d, conics, opac2d, extents, tile_size, tiles_x, 
         base = pair_pose[i] * per_image
         for ty in range(ty0, ty1 + 1):
             for tx in range(tx0, tx1 + 1):
-                if _touches(mx, my, a, b, c, limit, tx * tile_size, ty * tile_size, tile_size):
-                    tile_of[out] = base + ty * tiles_x + tx
+                tile = base + ty * tiles_x + tx
+                if needed_tiles[tile] and _touches(mx, my, a, b, c, limit, tx * tile_size, ty * tile_size, tile_size):
+                    tile_of[out] = tile
                     pair_of[out] = i
                     out += 1
         for r in range(out, end):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numba
+import numpy as np
 import torch
 
 from lsgsfw.interfaces import Renderer
@@ -27,6 +28,7 @@ class CompiledRenderer(Renderer):
     """
 
     supported_devices = ("cpu",)  # numba CPU kernels (lsgsfw.devices refuses pipeline.device=cuda with it)
+    renders_pixel_subsets = True  # the tiles without a wanted pixel take no Gaussian (render(..., pixels=))
 
     def __init__(self, cfg: Any = None) -> None:
         self.cfg = to_schema(CompiledRendererConfig, cfg)
@@ -56,6 +58,8 @@ class CompiledRenderer(Renderer):
         camera: Camera,
         cam_from_world: torch.Tensor,
         background: torch.Tensor | None = None,
+        *,
+        pixels: torch.Tensor | None = None,
     ) -> RenderOutput:
         if scene.device.type != "cpu":
             raise ValueError(f"renderer=compiled runs on the CPU only, got a scene on {scene.device} (use renderer=torch)")
@@ -66,9 +70,10 @@ class CompiledRenderer(Renderer):
         self.set_threads()
         batch_shape, poses, background = batched_render_inputs(cam_from_world, background, scene.dtype, scene.device)
         view = self.view(camera)
+        needed = None if pixels is None else needed_tiles(pixels, poses.shape[0], view)
         rgb, depth, alpha, num_visible = RenderGaussians.apply(
             scene.means, scene.quats, scene.scales, scene.opacities, scene.sh.contiguous(), poses, background, view,
-            scene.dtype,
+            scene.dtype, needed,
         )
         H, W = camera.height, camera.width
         return RenderOutput(
@@ -78,3 +83,17 @@ class CompiledRenderer(Renderer):
             num_visible=int(num_visible),
         )
 
+
+
+def needed_tiles(pixels: torch.Tensor, num_poses: int, view: View) -> np.ndarray:
+    """``[B tiles]`` uint8: 1 for each tile of each image with a wanted pixel; ``pixels`` ``[H, W]`` (every
+    pose) or ``[B, H, W]`` bool. ValueError naming the shape when it fits neither."""
+    height, width, size = view.height, view.width, view.tile_size
+    if pixels.shape[-2:] != (height, width) or pixels.dim() not in (2, 3) or (pixels.dim() == 3 and pixels.shape[0] != num_poses):
+        raise ValueError(f"render(pixels=): need [{height}, {width}] or [{num_poses}, {height}, {width}], got {tuple(pixels.shape)}")
+    tiles_x, tiles_y = view.tiles
+    wanted = pixels.detach().to("cpu", torch.bool).reshape(-1, height, width)
+    padded = torch.zeros(wanted.shape[0], tiles_y * size, tiles_x * size, dtype=torch.bool)
+    padded[:, :height, :width] = wanted
+    per_tile = padded.reshape(-1, tiles_y, size, tiles_x, size).any(4).any(2).reshape(-1, tiles_y * tiles_x)
+    return per_tile.expand(num_poses, -1).to(torch.uint8).contiguous().reshape(-1).numpy()

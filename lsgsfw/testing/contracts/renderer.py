@@ -110,3 +110,29 @@ class RendererContractSuite:
         camera = Camera.from_fxfycxcy(40, 30, 30.0, 35.0, 12.0, 20.0)
         out = renderer.render(scene, camera, nadir_pose(self.HEIGHT))
         assert out.rgb.shape == (30, 40, 3) and torch.isfinite(out.depth).all()
+
+    def test_pixel_subsets_render_the_wanted_pixels_as_a_full_render(self, renderer, scene, camera):
+        """A renderer that declares ``renders_pixel_subsets`` gives the wanted pixels, and the pose
+        gradient of a loss over them, as without ``pixels``; single and batched poses."""
+        if not getattr(renderer, "renders_pixel_subsets", False):
+            pytest.skip("the renderer renders every pixel (renders_pixel_subsets is False)")
+        wanted = torch.zeros(30, 40, dtype=torch.bool)
+        wanted[2:9, 3:30] = True
+        wanted[20:, 33:] = True
+        wanted[15, 17] = True
+        poses = torch.stack([nadir_pose(self.HEIGHT, x=0.1), nadir_pose(2.5, y=-0.3)]).double()
+        for pixels, pose in ((wanted, poses[0]), (wanted, poses), (torch.stack([wanted, ~wanted]), poses)):
+            grads = []
+            for kwargs in ({}, {"pixels": pixels}):
+                xi = torch.zeros(*pose.shape[:-2], 6, dtype=torch.float64, requires_grad=True)
+                out = renderer.render(scene, camera, apply_increment(xi, pose), **kwargs)
+                keep = pixels.expand(out.alpha.shape)
+                ((out.rgb.sum(-1) + out.depth) * keep).sum().backward()
+                grads.append((out, xi.grad))
+            (full, full_grad), (part, part_grad) = grads
+            for key in ("rgb", "depth", "alpha"):
+                a, b = getattr(part, key), getattr(full, key)
+                assert torch.allclose(a[keep], b[keep], atol=1e-6), key
+            assert torch.allclose(part_grad, full_grad, rtol=1e-6, atol=1e-9)
+        with pytest.raises(ValueError, match="pixels"):
+            renderer.render(scene, camera, poses, pixels=wanted[:10])

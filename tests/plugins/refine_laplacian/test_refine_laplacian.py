@@ -212,3 +212,42 @@ def test_trajectory_does_not_depend_on_the_world_frame(pivot):
     assert (original.pose_history[-1] - original.pose_history[0]).abs().max() > 1e-2  # the pose did move
     # float32 renders: the histories agree to ~1e-8; a world-side increment parts them by ~1e-2
     torch.testing.assert_close(moved.pose_history @ moved_from_world, original.pose_history, rtol=0.0, atol=1e-6)
+
+
+class PixelSubsetMock(MockRenderer):
+    """Test double of a renderer that declares ``renders_pixel_subsets``: it records the ``pixels`` it is
+    handed and fills every other pixel with noise, which the refinement must never read."""
+
+    renders_pixel_subsets = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.received: list[torch.Tensor] = []
+        self.noise = torch.Generator().manual_seed(7)
+
+    def render(self, scene, camera, cam_from_world, background=None, *, pixels=None):
+        out = super().render(scene, camera, cam_from_world, background)
+        if pixels is not None:
+            self.received.append(pixels)
+            noise = torch.rand(out.rgb.shape, generator=self.noise, dtype=out.rgb.dtype)
+            out.rgb = torch.where(pixels[..., None], out.rgb, noise)
+            out.depth = torch.where(pixels, out.depth, torch.full_like(out.depth, 7.0))
+            out.alpha = torch.where(pixels, out.alpha, torch.zeros_like(out.alpha))
+        return out
+
+
+@pytest.mark.parametrize("window", [0, 9])
+def test_a_renderer_of_pixel_subsets_gets_the_mask_and_the_same_poses_come_out(window):
+    cfg = LaplacianRefinerConfig(iterations=30, pyramid_levels=2, early_stopping=False, standardize_window=window)
+    case = plane_refine_case(MockRenderer())
+    plain = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, MockRenderer())
+    subset_renderer = PixelSubsetMock()
+    subset = LaplacianRefiner(cfg).refine(case.query, case.camera, case.init_cam_from_world, None, subset_renderer)
+    assert torch.equal(subset.pose_history, plain.pose_history) and torch.equal(subset.cam_from_world, plain.cam_from_world)
+    assert len(subset_renderer.received) == 30  # every iteration, not the levels' first renders
+    fractions = [float(p.float().mean()) for p in subset_renderer.received]
+    assert 0.0 < min(fractions) and max(fractions) < 1.0  # the mask, not the whole image
+    off = PixelSubsetMock()
+    LaplacianRefiner(LaplacianRefinerConfig(**{**vars(cfg), "render_mask_only": False})).refine(
+        case.query, case.camera, case.init_cam_from_world, None, off)
+    assert off.received == []

@@ -117,3 +117,20 @@ def test_render_command_with_the_compiled_renderer(tmp_path):
     assert (read_image(out) - ref.rgb).abs().max() <= 0.5 / 255 + 1e-6
     assert np.allclose(np.load(tmp_path / "view.depth.npy"), ref.depth.numpy(), atol=1e-5)
     assert ref.alpha.mean() > 0.5
+
+
+def test_pixels_leave_the_tiles_without_a_wanted_pixel_empty():
+    """render(pixels=) composites only the 8x8 tiles holding a wanted pixel: the rest is the background."""
+    renderer, camera, pose = CompiledRenderer(), tiny_camera(40, 30), nadir_pose(3.0)
+    scene = ground_grid_scene(size=32, spacing=0.25)
+    wanted = torch.zeros(30, 40, dtype=torch.bool)
+    wanted[9, 10] = True  # in the tile of rows 8-15, columns 8-15
+    background = torch.tensor([0.1, 0.2, 0.3])
+    full = renderer.render(scene, camera, pose, background)
+    part = renderer.render(scene, camera, pose, background, pixels=wanted)
+    in_tile = torch.zeros_like(wanted)
+    in_tile[8:16, 8:16] = True
+    assert (full.alpha > 0.5).all()
+    assert torch.equal(part.rgb[in_tile], full.rgb[in_tile]) and torch.equal(part.depth[in_tile], full.depth[in_tile])
+    assert (part.alpha[~in_tile] == 0).all() and (part.depth[~in_tile] == 0).all()
+    assert torch.equal(part.rgb[~in_tile], background.expand(int((~in_tile).sum()), 3))
