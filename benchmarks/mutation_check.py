@@ -151,6 +151,20 @@ BREAKS = (
           "inside = inside & (z >= surface * (1.0 + tolerance))"),),
         ("tests/plugins/refine_laplacian/test_refine_laplacian_reference_photos.py",),
     ),
+    Break(
+        "wanted_tiles_shifted",
+        "render(pixels=) composites the tiles one to the right of those holding a wanted pixel",
+        (("plugins/renderer_compiled/raster_kernels.py", "if needed_tiles[tile] and _touches(",
+          "if needed_tiles[tile - 1 if tile > 0 else 0] and _touches("),),
+        ("tests/plugins/renderer_compiled/test_renderer_compiled_contract.py",),
+    ),
+    Break(
+        "refiner_mask_pixels_shrunk",
+        "the refiner hands the renderer only the mask's pixels of highest weight, not all it reads",
+        (("plugins/refine_laplacian/refiner.py", "start.wanted = start.weights.weights > 0",
+          "start.wanted = start.weights.weights >= start.weights.weights.max()"),),
+        ("tests/plugins/refine_laplacian/test_refine_laplacian.py",),
+    ),
 )
 
 
