@@ -76,11 +76,12 @@ class PipelineConfig:
     # 0.16-0.40 m after Phase 3).
     retry_search_with_photo: bool = True
     # Database photos nearest to the Phase-2 pose (centre distance, optical axes within 20 deg) handed
-    # to the refiner, which compares the query with them warped through the map's depth (refiner=
-    # laplacian: refiner.reference_weight). 0: the paper's render-only Phase 3. Off: on dev seeds it
-    # helped survey_fields_high and cost on survey_hills and survey_city_low (README, "Options
-    # measured and kept off").
-    refine_photos: int = 0
+    # to a refiner that takes them (refine(..., references=)). refiner=laplacian drops from its mask the
+    # pixels where the map, rendered at the query's pose, disagrees most with them warped in through the
+    # map's depth (refiner.reference_mask_share; chosen on the dev seeds of both worlds, README "Where the
+    # defaults differ"); it can also compare the query with them (refiner.reference_weight, off).
+    # 0: the paper's render-only Phase 3
+    refine_photos: int = 3
     anchor_min_alpha: float = 0.5  # rendered pixels with lower alpha are not used for the anchor
     anchor_radius: int = 2  # the anchor depth averages a (2r+1)^2 neighbourhood
 

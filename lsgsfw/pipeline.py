@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from .config import PipelineConfig
 from .config_checks import check_choices, framework_schemas
 from .devices import check_renderer_device, pipeline_device
 from .errors import ConfigError, UserError
@@ -119,9 +120,7 @@ def build_stages(cfg: DictConfig) -> Stages:
     renderer = _create("renderer", cfg.renderer)
     check_renderer_device(renderer, cfg.renderer.name, pipeline_device(cfg.pipeline.device))
     refiner = _create("refiner", cfg.refiner) if phases >= 3 else None
-    if refiner is not None and cfg.pipeline.refine_photos > 0 and "references" not in inspect.signature(refiner.refine).parameters:
-        raise ConfigError(f"pipeline.refine_photos={cfg.pipeline.refine_photos}: refiner={cfg.refiner.name} takes no database "
-                          "photos (its refine() has no `references` argument); set pipeline.refine_photos=0")
+    refine_photo_count(cfg, refiner)  # a refiner that takes none, given some explicitly: refused now
     return Stages(
         renderer=renderer,
         retriever=_create("retriever", cfg.retriever),
@@ -221,6 +220,21 @@ def start_process(cfg: DictConfig) -> None:
     configure_process(cfg.pipeline.num_threads, cfg.pipeline.allocator)
 
 
+def refine_photo_count(cfg: DictConfig, refiner) -> int:
+    """The database photos handed to ``refiner`` per query: ``pipeline.refine_photos`` where its
+    ``refine()`` takes ``references``; none to one that does not (a refiner written before them),
+    unless the setting was changed from its default, which is refused (ConfigError naming both)."""
+    count = cfg.pipeline.refine_photos
+    if refiner is None or count <= 0 or "references" in inspect.signature(refiner.refine).parameters:
+        return count
+    if count != PipelineConfig.refine_photos:
+        raise ConfigError(f"pipeline.refine_photos={count}: refiner={cfg.refiner.name} takes no database "
+                          "photos (its refine() has no `references` argument); set pipeline.refine_photos=0")
+    log.info("refiner=%s takes no database photos (no `references` argument): pipeline.refine_photos=%d does not apply",
+             cfg.refiner.name, count)
+    return 0
+
+
 def make_localizer(cfg: DictConfig, stages: Stages, scene, database: list | None = None) -> Localizer:
     """The per-query localizer with the ``pipeline`` settings of ``cfg``; ``database`` (views with
     poses) is where ``pipeline.refine_photos`` takes its photos from."""
@@ -229,7 +243,7 @@ def make_localizer(cfg: DictConfig, stages: Stages, scene, database: list | None
                      min_confidence=pipeline.min_confidence, accept_search_confidence=pipeline.accept_search_confidence,
                      anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius,
                      retry_search_with_photo=pipeline.retry_search_with_photo, database=list(database or []),
-                     refine_photos=pipeline.refine_photos, refine_check_chi2=pipeline.refine_check_chi2)
+                     refine_photos=refine_photo_count(cfg, stages.refiner), refine_check_chi2=pipeline.refine_check_chi2)
 
 
 def run_localization(cfg: DictConfig) -> dict[str, Any]:

@@ -77,7 +77,7 @@ def test_every_experiment_preset_builds_its_stages(experiment):
     assert stages.renderer is not None and stages.retriever is not None
 
 
-def test_refine_photos_with_a_refiner_that_takes_none_is_refused_at_build(monkeypatch):
+def test_refine_photos_set_for_a_refiner_that_takes_none_is_refused_at_build(monkeypatch, caplog):
     import lsgsfw.pipeline as pipeline
     from lsgsfw.errors import ConfigError
 
@@ -90,3 +90,20 @@ def test_refine_photos_with_a_refiner_that_takes_none_is_refused_at_build(monkey
     with pytest.raises(ConfigError, match=r"pipeline.refine_photos=2: refiner=laplacian takes no database photos"):
         pipeline.build_stages(compose("config", overrides=["pipeline.refine_photos=2"]))
     assert isinstance(pipeline.build_stages(compose("config", overrides=["pipeline.refine_photos=0"])).refiner, OldRefiner)
+    # the default's photos simply do not reach such a refiner
+    cfg = compose("config", overrides=[])
+    assert cfg.pipeline.refine_photos == 3
+    stages = pipeline.build_stages(cfg)
+    with caplog.at_level("INFO", logger="lsgsfw"):
+        assert pipeline.make_localizer(cfg, stages, scene=None).refine_photos == 0
+    assert "refiner=laplacian takes no database photos" in caplog.text
+    with pytest.raises(ConfigError, match=r"pipeline.refine_photos=4: refiner=laplacian takes no database photos"):
+        pipeline.make_localizer(compose("config", overrides=["pipeline.refine_photos=4"]), stages, scene=None)
+
+
+def test_the_default_refiner_gets_the_default_photos_and_the_paper_none():
+    import lsgsfw.pipeline as pipeline
+
+    for overrides, expected in (([], 3), (["experiment=paper"], 0), (["experiment=no_mask"], 0), (["experiment=authors_code"], 0)):
+        cfg = compose("config", overrides=overrides)
+        assert pipeline.make_localizer(cfg, pipeline.build_stages(cfg), scene=None).refine_photos == expected, overrides

@@ -17,9 +17,11 @@ searcher:
   search_long_side: 1600  # scripts/run_workflow.py: the search runs at a long side of 1600 px
 pipeline:
   refine_check_chi2: .inf  # no check of the refined pose against Phase 2's correspondences
+  refine_photos: 0  # Phase 3 compares the query with renders only
   phases: 3
   relpose_min_confidence: 0.0  # src/models/pose_distance_search.py: Reloc3r's rotation is always applied
 refiner:  # src/models/pose_render_optimizer.py, scripts/run_workflow.py defaults
+  reference_mask_share: 0.0
   iterations: 200
   lr: 0.0018  # learning_rate 1e-3 x 1.8 for both parameter groups
   cosine_annealing: true

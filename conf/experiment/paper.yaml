@@ -14,6 +14,7 @@ retriever:
   db_augmentation: true  # one rendered view at the midpoint of consecutive database poses
 pipeline:
   refine_check_chi2: .inf  # no check of the refined pose against Phase 2's correspondences
+  refine_photos: 0  # Phase 3 compares the query with renders only
   phases: 3
   relpose_min_confidence: 0.0  # Eq. 1 always: R_q = dR R_ref
 searcher:
@@ -26,6 +27,7 @@ searcher:
   min_alpha: 0.0  # L_k over the whole image
   search_long_side: 1600  # released: candidates compared at a long side of 1600 px (never upscaled)
 refiner:
+  reference_mask_share: 0.0  # no database photos in the mask
   iterations: 200  # Sec. IV-A: Adam, lr 0.018, cosine annealing, capped at 200 iterations
   lr: 0.018
   cosine_annealing: true

@@ -63,15 +63,16 @@ class LaplacianRefinerConfig:
     residual_scale: float = 3.0
     # weight of the term against the database photos the pipeline hands over (pipeline.refine_photos
     # nearest to the Phase-2 pose), each warped into the query through the map's depth
-    # (reference_photos.py); 0 ignores them
-    reference_weight: float = 1.0
+    # (reference_photos.py); 0: no such term (measured and kept off: README, "Options measured and kept off")
+    reference_weight: float = 0.0
     # the share of the pixels seen by two or more of those photos that enters the term: those where the
     # photos' warps agree best (where they disagree, the map's depth is wrong there); 1: every pixel
     reference_consistent_share: float = 1.0
     # the share of the mask's pixels, among those the nearest database photos see, that leaves the loss at each
     # level's start: where the render there disagrees most with those photos warped in through the map's depth
-    # (both at the same pose, so the disagreement is the map's error there, not the pose's); 0 keeps them all
-    reference_mask_share: float = 0.0
+    # (both at the same pose, so the disagreement is the map's error there, not the pose's); 0 keeps them all.
+    # 0.15: chosen on the dev seeds of both worlds, held on their report seeds (README, "Where the defaults differ")
+    reference_mask_share: float = 0.15
     # the pyramid levels whose mask drops them: all, coarse (all but the finest) or finest
     reference_mask_levels: str = "all"
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per

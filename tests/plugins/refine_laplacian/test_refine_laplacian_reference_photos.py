@@ -70,7 +70,7 @@ def test_photos_correct_a_map_whose_colours_are_off():
     shifted_map = ColourShiftedMap(shift=0.15)
     references = [_view("left", camera, look_at(torch.tensor([0.0, -1.6, 2.6]), torch.tensor([0.1, 0.4, 0.0]))),
                   _view("right", camera, look_at(torch.tensor([0.6, -1.5, 2.6]), torch.tensor([0.3, 0.4, 0.0])))]
-    config = dict(iterations=120, pyramid_levels=1, level_split=[], early_stopping=False)
+    config = dict(iterations=120, pyramid_levels=1, level_split=[], early_stopping=False, reference_mask_share=0.0)  # the term alone
     render_only = LaplacianRefiner(LaplacianRefinerConfig(**config)).refine(case.query, camera, case.init_cam_from_world, None, shifted_map)
     with_photos = LaplacianRefiner(LaplacianRefinerConfig(reference_weight=5.0, **config)).refine(
         case.query, camera, case.init_cam_from_world, None, shifted_map, references=references)
