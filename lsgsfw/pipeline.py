@@ -152,10 +152,13 @@ def open_dataset(cfg: DictConfig):
 
 
 def load_map(dataset, cfg: DictConfig):
-    """The dataset's map as the pipeline renders it: in ``pipeline.map_order``, on ``pipeline.device``."""
+    """The dataset's map as the pipeline renders it: in ``pipeline.map_order``, on ``pipeline.device``
+    (the reordered map replaces the file's in the dataset: a large map is not held twice)."""
     from .map_order import map_in_order
 
-    return map_in_order(dataset.load_scene(), cfg.pipeline.map_order).to(pipeline_device(cfg.pipeline.device))
+    ordered = map_in_order(dataset.load_scene(), cfg.pipeline.map_order)
+    dataset.replace_scene(ordered)
+    return ordered.to(pipeline_device(cfg.pipeline.device))
 
 
 def _labelled(label: str, error: Exception) -> str:

@@ -82,3 +82,19 @@ def test_map_in_order_names_a_wrong_setting():
     assert map_in_order(scene, "file") is scene
     with pytest.raises(ValueError, match=r"pipeline.map_order must be one of \('morton', 'file'\), got 'zorder'"):
         map_in_order(scene, "zorder")
+
+
+def test_the_pipeline_keeps_one_copy_of_the_map(tmp_path):
+    from omegaconf import OmegaConf
+
+    from lsgsfw.data.dataset import Dataset
+    from lsgsfw.pipeline import load_map
+
+    dataset = Dataset(name="unit", root=tmp_path, database=[], queries=[], map_path=None)
+    dataset.replace_scene(random_scene(num=64, seed=4))
+    file_order = dataset.load_scene()
+    cfg = OmegaConf.create({"pipeline": {"map_order": "morton", "device": "cpu"}})
+    loaded = load_map(dataset, cfg)
+    kept = dataset.load_scene()  # the reordered map, the same memory as the pipeline's: the file's order is not kept beside it
+    assert kept is not file_order and kept.means.data_ptr() == loaded.means.data_ptr()
+    assert torch.equal(loaded.means, spatially_ordered(file_order).means)

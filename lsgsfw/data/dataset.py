@@ -68,6 +68,11 @@ class Dataset:
             self._scene = read_ply(self.map_path)
         return self._scene
 
+    def replace_scene(self, scene: GaussianScene) -> None:
+        """Make ``scene`` the map that :meth:`load_scene` returns from now on (e.g. the file's map
+        reordered), so that the file's copy is not kept beside it."""
+        self._scene = scene
+
     def load_points(self) -> PointCloud | None:
         """The scene's sparse points (e.g. COLMAP ``points3D``), or None when it has none."""
         points = self.points_loader() if self.points_loader is not None else None
