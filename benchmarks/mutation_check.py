@@ -160,9 +160,9 @@ BREAKS = (
     ),
     Break(
         "refiner_mask_pixels_shrunk",
-        "the refiner hands the renderer only the mask's pixels of highest weight, not all it reads",
+        "the refiner hands the renderer the mask's pixels of every second column only, not all it reads",
         (("plugins/refine_laplacian/refiner.py", "start.wanted = start.weights.weights > 0",
-          "start.wanted = start.weights.weights >= start.weights.weights.max()"),),
+          "start.wanted = (start.weights.weights > 0) & (torch.arange(start.weights.weights.shape[-1]) % 2 == 0)"),),
         ("tests/plugins/refine_laplacian/test_refine_laplacian.py",),
     ),
 )
