@@ -155,11 +155,13 @@ def test_an_external_colmap_folder_is_localized_and_scored(tiny_run, tmp_path, t
 
 
 @pytest.mark.ci
-def test_refine_photos_reach_the_refiner_in_a_run(tmp_path, tiny_cache):
-    """The run hands the dataset's database to the localizer: the records name the photos Phase 3 used."""
-    run_dir = tmp_path / "photos"
-    result = localize(["dataset.preset=tiny", f"hydra.run.dir={run_dir}", "query.limit=1", "pipeline.refine_photos=2",
-                       "refiner.iterations=6"], tiny_cache, timeout=600)
-    assert result.returncode == 0, result.stderr[-4000:]
-    (record,) = _records(run_dir).values()
-    assert record["status"] == "ok" and len(record["diagnostics"]["refine"]["references"]) == 2
+def test_a_default_run_masks_phase_3_with_database_photos(tiny_run):
+    """The run hands the dataset's database to the localizer (pipeline.refine_photos=3): the records
+    name the photos Phase 3 used, and at every level their mask dropped some of the pixels they see
+    (refiner.reference_mask_share=0.15 of them)."""
+    records = _records(tiny_run)
+    for record in records.values():
+        refine = record["diagnostics"]["refine"]
+        assert len(refine["references"]) == 3, refine["references"]
+        dropped = [level["reference_mask_dropped"] for level in refine["levels"]]
+        assert len(dropped) == 2 and all(0.0 < share <= 0.15 + 1e-6 for share in dropped), dropped
