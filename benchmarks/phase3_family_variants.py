@@ -55,6 +55,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--presets", default="", help="comma-separated presets (default: all found)")
     parser.add_argument("--refine-photos", type=int, default=None,
                         help="hand the refiner this many database photos nearest to the start pose (default: each run's setting)")
+    parser.add_argument("--start", choices=("phase2", "truth"), default="phase2",
+                        help="refine from the recorded Phase-2 poses, or from the true poses (where the objective's minimum lies)")
     args = parser.parse_args(argv)
     if not args.family.is_dir():
         parser.exit(2, f"phase3_family_variants.py: {args.family} is not a directory\n")
@@ -68,11 +70,12 @@ def main(argv: list[str]) -> int:
     print_machine()
     by_preset: dict[str, dict[str, list[dict]]] = {}
     for preset, run in runs:
-        rows, _, _ = refine_run(run, variants, refine_photos=args.refine_photos)
+        rows, _, _ = refine_run(run, variants, refine_photos=args.refine_photos, start_from=args.start)
         for label, arm_rows in rows.items():
             by_preset.setdefault(preset, {}).setdefault(label, []).extend(arm_rows)
     labels = [variant or "run config" for variant in variants]
-    print(f"\n{args.split} seeds, Phase 3 from the recorded Phase-2 poses: within {FINE[0]:g} deg / {FINE[1]:g} m, median rotation / centre")
+    start = "the recorded Phase-2 poses" if args.start == "phase2" else "the true poses"
+    print(f"\n{args.split} seeds, Phase 3 from {start}: within {FINE[0]:g} deg / {FINE[1]:g} m, median rotation / centre")
     print("| preset | " + " | ".join(labels) + " |")
     print("|:--|" + "--:|" * len(labels))
     for preset, arms in by_preset.items():
