@@ -75,6 +75,13 @@ class LaplacianRefinerConfig:
     reference_mask_share: float = 0.15
     # the pyramid levels whose mask drops them: all, coarse (all but the finest) or finest
     reference_mask_levels: str = "all"
+    # Adam steps on a copy of the map's colours (SH) and opacities against those database photos before the
+    # refinement (map_adaptation.py): the loss's minimum moves with the map's colour errors, most along the
+    # tilt / shift valley of flat ground; 0: the map as it is. Geometry stays fixed.
+    adapt_map_iterations: int = 0
+    adapt_map_sh_lr: float = 0.01
+    adapt_map_opacity_lr: float = 0.05
+    adapt_map_scale: float = 1.0  # the photos' resolution there, relative to the finest level's (the query's)
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
     # neighbourhood; the same value and gradient in less time); false: the tensor version
     compiled_loss: bool = True

@@ -31,6 +31,7 @@ from lsgsfw.types import Camera, GaussianScene, RefineResult, RenderOutput, View
 
 from .config import LaplacianRefinerConfig
 from .local_standardize import LocalStandardizedL1, standardize_locally
+from .map_adaptation import adapt_map
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_adam import CosineSchedule, PoseAdam
 from .pose_parameters import POSE_PARAMETERS, PoseParameters
@@ -91,6 +92,7 @@ class Progress:
     stop_reason: str = "max_iterations"
     stop_details: str = ""
     loop_seconds: float = 0.0
+    map_adaptation: dict[str, Any] | None = None  # what adapt_map did, where it ran
 
     def stop(self, reason: str, details: str) -> None:
         self.stop_reason, self.stop_details = reason, details
@@ -129,6 +131,10 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.reference_mask_share must be in [0, 1), got {self.cfg.reference_mask_share}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
             raise ValueError(f"refiner.reference_consistent_share must be in (0, 1], got {self.cfg.reference_consistent_share}")
+        if self.cfg.adapt_map_iterations < 0 or not (self.cfg.adapt_map_sh_lr >= 0 and self.cfg.adapt_map_opacity_lr >= 0
+                                                     and self.cfg.adapt_map_scale > 0):
+            raise ValueError("refiner.adapt_map_iterations, adapt_map_sh_lr and adapt_map_opacity_lr must be >= 0 and adapt_map_scale > 0, got "
+                             f"{self.cfg.adapt_map_iterations}, {self.cfg.adapt_map_sh_lr}, {self.cfg.adapt_map_opacity_lr}, {self.cfg.adapt_map_scale}")
         if not self.cfg.residual_scale > 0:
             raise ValueError(f"refiner.residual_scale must be > 0, got {self.cfg.residual_scale}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
@@ -167,8 +173,10 @@ class LaplacianRefiner(Refiner):
         optimizer, scheduler = self._optimizer(pose)
         progress = Progress()
         levels = self._levels(query.detach(), camera)
-        uses_photos = self.cfg.reference_weight > 0 or self.cfg.reference_mask_share > 0
+        uses_photos = self.cfg.reference_weight > 0 or self.cfg.reference_mask_share > 0 or self.cfg.adapt_map_iterations > 0
         photos = ReferencePhotos(list(references)) if references and uses_photos else None
+        if photos is not None and self.cfg.adapt_map_iterations > 0 and scene is not None:
+            scene = self._adapted_map(scene, renderer, levels[-1].camera, render_dtype, photos, progress)
         for index, level in enumerate(levels):
             start = self._start_level(level, index, pose, scene, renderer, render_dtype, progress, photos)
             if start is None:
@@ -178,6 +186,18 @@ class LaplacianRefiner(Refiner):
             if progress.broken:
                 break
         return self._result(init, init_cam_from_world.dtype, pose, progress, start_time)
+
+    def _adapted_map(self, scene: GaussianScene, renderer: Renderer, camera: Camera, render_dtype: torch.dtype,
+                     photos: ReferencePhotos, progress: Progress) -> GaussianScene:
+        """A copy of the map with its colours and opacities fitted to the photos at the finest level's
+        resolution (:mod:`.map_adaptation`); records ``map_adaptation`` and its seconds."""
+        started = time.perf_counter()
+        _, scaled = photos.at(camera.scaled(min(1.0, self.cfg.adapt_map_scale)), render_dtype, scene.means.device)
+        adapted, info = adapt_map(scene, renderer, scaled, self.cfg.adapt_map_iterations, self.cfg.adapt_map_sh_lr,
+                                  self.cfg.adapt_map_opacity_lr)
+        info["seconds"] = time.perf_counter() - started
+        progress.map_adaptation = info
+        return adapted
 
     def _optimizer(self, pose: PoseParameters):
         """Adam with the cosine schedule (paper Sec. IV-A); the schedule's period is ``scheduler_t_max``
@@ -437,5 +457,6 @@ class LaplacianRefiner(Refiner):
                 "levels": progress.levels,
                 "ms_per_iteration": 1000.0 * progress.loop_seconds / max(1, len(progress.losses)),
                 "seconds": time.perf_counter() - start_time,
+                **({"map_adaptation": progress.map_adaptation} if progress.map_adaptation is not None else {}),
             },
         )

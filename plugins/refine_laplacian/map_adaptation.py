@@ -1,0 +1,72 @@
+"""The map's colours and opacities fitted to the nearest database photos before Phase 3.
+
+A map's colour errors (per-Gaussian colour noise, Gaussians that are missing or too faint, floaters)
+bias the photometric loss's minimum; on near-planar ground, along the tilt / lateral-shift valley,
+by about the survey threshold of 0.1 deg even when the refinement starts at the true pose. The
+database photos nearest to the query were taken at known poses of the same surfaces: a few Adam
+steps on the spherical harmonics and opacity logits of a copy of the map, L1 of the render at each
+photo's pose against that photo, move the map's colours toward the scene's where the query looks.
+Geometry (means, scales, rotations) stays fixed, so the map cannot follow a photo by moving, and the
+copy is used for this refinement only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any, Sequence
+
+import torch
+
+from lsgsfw.interfaces import Renderer
+from lsgsfw.types import GaussianScene
+
+from .reference_photos import ReferencePhoto
+
+OPACITY_CLAMP = 1e-4  # opacities are clamped into [c, 1 - c] before the logit, which keeps it finite
+
+
+def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[ReferencePhoto], iterations: int,
+              sh_lr: float, opacity_lr: float) -> tuple[GaussianScene, dict[str, Any]]:
+    """A copy of ``scene`` whose ``sh`` ``[N, K, 3]`` and ``opacities`` ``[N]`` took ``iterations`` Adam
+    steps on the mean over ``photos`` of the L1 between each photo ``[h, w, 3]`` and the render at its
+    pose. Returns the copy and what happened: the first and last loss, the steps taken and, where it
+    stopped early, ``stop`` (why). A non-finite loss or gradient keeps the last finite copy (the map
+    itself when that is the first step), as does a renderer without Gaussian gradients."""
+    info: dict[str, Any] = {"steps": 0}
+    if iterations <= 0 or not photos:
+        return scene, info
+    sh = scene.sh.detach().clone().requires_grad_(True)
+    clamped = scene.opacities.detach().clamp(OPACITY_CLAMP, 1.0 - OPACITY_CLAMP)
+    opacity_logits = torch.logit(clamped).requires_grad_(True)
+    optimizer = torch.optim.Adam([{"params": [sh], "lr": sh_lr}, {"params": [opacity_logits], "lr": opacity_lr}])
+    adapted = scene
+    for step in range(iterations):
+        candidate = replace(scene, sh=sh, opacities=torch.sigmoid(opacity_logits))
+        optimizer.zero_grad(set_to_none=True)
+        loss = torch.stack([photo_l1(candidate, renderer, photo) for photo in photos]).mean()
+        value = float(loss.detach())
+        if not math.isfinite(value):
+            info["stop"] = f"non-finite loss at step {step}"
+            break
+        if not loss.requires_grad:  # a renderer without Gaussian gradients (the interface asks for them, not all give them)
+            info["stop"] = "the renderer gives no gradient for the Gaussians' colours or opacities"
+            break
+        loss.backward()
+        if not all(bool(torch.isfinite(p.grad).all()) for p in (sh, opacity_logits) if p.grad is not None):
+            info["stop"] = f"non-finite gradient at step {step}"
+            break
+        info.setdefault("first_loss", value)
+        info["last_loss"] = value
+        adapted = replace(scene, sh=sh.detach().clone(), opacities=torch.sigmoid(opacity_logits).detach())
+        optimizer.step()
+        info["steps"] = step + 1
+    else:  # the last step's parameters, never rendered, are the result
+        adapted = replace(scene, sh=sh.detach(), opacities=torch.sigmoid(opacity_logits).detach())
+    return adapted, info
+
+
+def photo_l1(scene: GaussianScene, renderer: Renderer, photo: ReferencePhoto) -> torch.Tensor:
+    """Mean |render - photo| over the pixels and channels of the render of ``scene`` at the photo's pose (scalar)."""
+    out = renderer.render(scene, photo.camera, photo.cam_from_world.to(scene.dtype))
+    return (out.rgb - photo.image.to(out.rgb.dtype)).abs().mean()

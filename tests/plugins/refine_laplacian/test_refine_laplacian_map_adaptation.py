@@ -1,0 +1,104 @@
+"""The map's colours and opacities fitted to the database photos before Phase 3 (map_adaptation.py)."""
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from lsgsfw.geometry import look_at
+from lsgsfw.testing import MockRenderer
+from lsgsfw.testing.scenes import ground_grid_scene, nadir_pose, tiny_camera
+from lsgsfw.types import View
+from lsgsfw_plugins.refine_laplacian.config import LaplacianRefinerConfig
+from lsgsfw_plugins.refine_laplacian.map_adaptation import adapt_map, photo_l1
+from lsgsfw_plugins.refine_laplacian.reference_photos import ReferencePhoto
+from lsgsfw_plugins.refine_laplacian.refiner import LaplacianRefiner
+from lsgsfw_plugins.renderer_torch.renderer import TorchRenderer
+
+
+def _photos(scene, camera, poses, renderer):
+    with torch.no_grad():
+        return [ReferencePhoto(f"db{i}", renderer.render(scene, camera, pose).rgb, camera, pose.double()) for i, pose in enumerate(poses)]
+
+
+def _noisy_copy(scene, seed=1, sh_noise=0.4):
+    g = torch.Generator().manual_seed(seed)
+    sh = scene.sh + sh_noise * torch.randn(scene.sh.shape, generator=g, dtype=scene.sh.dtype)
+    return replace(scene, sh=sh, opacities=scene.opacities * 0.6)
+
+
+@pytest.fixture
+def world():
+    scene = ground_grid_scene(size=12, spacing=0.25)
+    camera = tiny_camera(40, 30, fov_deg=70)
+    poses = [nadir_pose(2.0, x, y).to(scene.dtype) for x, y in ((-0.3, 0.0), (0.3, 0.1), (0.0, -0.3))]
+    return scene, camera, poses
+
+
+def test_adaptation_moves_the_colours_towards_the_photos_and_leaves_the_geometry(world):
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    photos = _photos(scene, camera, poses, renderer)
+    wrong = _noisy_copy(scene)
+    adapted, info = adapt_map(wrong, renderer, photos, iterations=40, sh_lr=0.05, opacity_lr=0.1)
+    before = float(torch.stack([photo_l1(wrong, renderer, p) for p in photos]).mean())
+    after = float(torch.stack([photo_l1(adapted, renderer, p) for p in photos]).mean())
+    assert after < 0.5 * before, (before, after)
+    assert info["steps"] == 40 and info["last_loss"] < info["first_loss"]
+    for name in ("means", "quats", "scales"):
+        assert torch.equal(getattr(adapted, name), getattr(wrong, name))
+    assert not adapted.sh.requires_grad and not adapted.opacities.requires_grad
+    assert not torch.equal(adapted.sh, wrong.sh) and wrong.sh.grad is None  # a copy: the map itself is untouched
+
+
+def test_zero_iterations_or_no_photos_keep_the_map(world):
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    assert adapt_map(scene, renderer, [], 20, 0.01, 0.05)[0] is scene
+    assert adapt_map(scene, renderer, _photos(scene, camera, poses[:1], renderer), 0, 0.01, 0.05)[0] is scene
+
+
+def test_a_non_finite_photo_keeps_the_map_and_says_so(world):
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    photos = _photos(scene, camera, poses, renderer)
+    photos[1].image[3, 4] = float("nan")
+    adapted, info = adapt_map(scene, renderer, photos, 10, 0.01, 0.05)
+    assert "non-finite loss at step 0" in info["stop"] and info["steps"] == 0
+    assert torch.equal(adapted.sh, scene.sh) and torch.equal(adapted.opacities, scene.opacities)
+
+
+def test_a_renderer_without_gaussian_gradients_keeps_the_map(world):
+    scene, camera, poses = world
+    photos = _photos(None, camera, poses, MockRenderer())  # a test double: its image ignores the Gaussians
+    adapted, info = adapt_map(scene, MockRenderer(), photos, 10, 0.01, 0.05)
+    assert "no gradient" in info["stop"] and adapted is scene
+
+
+def test_the_refiner_adapts_a_copy_and_records_it(world):
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    truth = nadir_pose(2.0, 0.05, 0.02).to(scene.dtype)
+    with torch.no_grad():
+        query = renderer.render(scene, camera, truth).rgb
+    wrong = _noisy_copy(scene)
+    references = [View(f"db{i}", camera, pose, image=photo.image) for i, (pose, photo) in
+                  enumerate(zip(poses, _photos(scene, camera, poses, renderer)))]
+    config = dict(iterations=6, pyramid_levels=1, level_split=[], early_stopping=False, mask="alpha_valid", reference_mask_share=0.0)
+    start = look_at(torch.tensor([0.07, 0.0, 2.0]), torch.tensor([0.05, 0.02, 0.0]), up=torch.tensor([0.0, 1.0, 0.0])).to(scene.dtype)
+    sh_before = wrong.sh.clone()
+    adapted = LaplacianRefiner(LaplacianRefinerConfig(adapt_map_iterations=5, **config)).refine(
+        query, camera, start, wrong, renderer, references=references)
+    record = adapted.diagnostics["map_adaptation"]
+    assert record["steps"] == 5 and record["last_loss"] < record["first_loss"] and record["seconds"] > 0
+    assert torch.equal(wrong.sh, sh_before)
+    plain = LaplacianRefiner(LaplacianRefinerConfig(adapt_map_iterations=0, **config)).refine(
+        query, camera, start, wrong, renderer, references=references)
+    assert "map_adaptation" not in plain.diagnostics
+    assert not torch.equal(plain.cam_from_world, adapted.cam_from_world)  # the adapted map is what it refines against
+
+
+@pytest.mark.parametrize("bad", [dict(adapt_map_iterations=-1), dict(adapt_map_sh_lr=-0.1), dict(adapt_map_scale=0.0)])
+def test_bad_adaptation_settings_are_refused_naming_them(bad):
+    with pytest.raises(ValueError, match="adapt_map"):
+        LaplacianRefiner(LaplacianRefinerConfig(**bad))
