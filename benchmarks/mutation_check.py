@@ -165,6 +165,13 @@ BREAKS = (
           "start.wanted = (start.weights.weights > 0) & (torch.arange(start.weights.weights.shape[-1]) % 2 == 0)"),),
         ("tests/plugins/refine_laplacian/test_refine_laplacian.py",),
     ),
+    Break(
+        "map_adaptation_opacity_frozen",
+        "the map adaptation steps the colours only: the opacity logits' group gets a learning rate of zero",
+        (("plugins/refine_laplacian/map_adaptation.py", '{"params": [opacity_logits], "lr": opacity_lr}',
+          '{"params": [opacity_logits], "lr": 0.0 * opacity_lr}'),),
+        ("tests/plugins/refine_laplacian/test_refine_laplacian_map_adaptation.py",),
+    ),
 )
 
 

@@ -77,11 +77,18 @@ class LaplacianRefinerConfig:
     reference_mask_levels: str = "all"
     # Adam steps on a copy of the map's colours (SH) and opacities against those database photos before the
     # refinement (map_adaptation.py): the loss's minimum moves with the map's colour errors, most along the
-    # tilt / shift valley of flat ground; 0: the map as it is. Geometry stays fixed.
-    adapt_map_iterations: int = 0
+    # tilt / shift valley of flat ground. Geometry stays fixed. 0: the map as it is. 40 (with the check below) chosen
+    # on the dev seeds of both worlds (README, "Where the defaults differ"): the Gaussian family's damaged maps
+    # 25 -> 38 of 40 dev queries within 0.1 deg / 0.2 m on flat fields and the low city; a map fitted to its photos
+    # fails the check and is refined as it is
+    adapt_map_iterations: int = 40
     adapt_map_sh_lr: float = 0.01
     adapt_map_opacity_lr: float = 0.05
     adapt_map_scale: float = 1.0  # the photos' resolution there, relative to the finest level's (the query's)
+    # after this many steps the photos' loss must have fallen by adapt_map_min_gain (a share), else the map is kept as
+    # it is: a map fitted to its photos gains little and would only fit their noise (0: no check)
+    adapt_map_check_step: int = 10
+    adapt_map_min_gain: float = 0.1
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
     # neighbourhood; the same value and gradient in less time); false: the tensor version
     compiled_loss: bool = True

@@ -27,12 +27,16 @@ OPACITY_CLAMP = 1e-4  # opacities are clamped into [c, 1 - c] before the logit, 
 
 
 def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[ReferencePhoto], iterations: int,
-              sh_lr: float, opacity_lr: float) -> tuple[GaussianScene, dict[str, Any]]:
+              sh_lr: float, opacity_lr: float, check_step: int = 0, min_gain: float = 0.0) -> tuple[GaussianScene, dict[str, Any]]:
     """A copy of ``scene`` whose ``sh`` ``[N, K, 3]`` and ``opacities`` ``[N]`` took ``iterations`` Adam
     steps on the mean over ``photos`` of the L1 between each photo ``[h, w, 3]`` and the render at its
     pose. Returns the copy and what happened: the first and last loss, the steps taken and, where it
     stopped early, ``stop`` (why). A non-finite loss or gradient keeps the last finite copy (the map
-    itself when that is the first step), as does a renderer without Gaussian gradients."""
+    itself when that is the first step), as does a renderer without Gaussian gradients.
+
+    ``check_step`` > 0: where the loss after that many steps has not fallen by at least ``min_gain``
+    (a share of the first loss), the map already reproduces the photos about as well as its colours
+    can, and the steps would only fit the few photos' noise: the map itself comes back (``kept_map``)."""
     info: dict[str, Any] = {"steps": 0}
     if iterations <= 0 or not photos:
         return scene, info
@@ -58,6 +62,10 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
             break
         info.setdefault("first_loss", value)
         info["last_loss"] = value
+        if check_step and step == check_step and value >= (1.0 - min_gain) * info["first_loss"]:
+            info.update(kept_map=True, stop=f"the photos' loss fell by {1.0 - value / info['first_loss']:.1%} in {step} steps "
+                                            f"(less than {min_gain:.0%}): the map as it is")
+            return scene, info
         adapted = replace(scene, sh=sh.detach().clone(), opacities=torch.sigmoid(opacity_logits).detach())
         optimizer.step()
         info["steps"] = step + 1

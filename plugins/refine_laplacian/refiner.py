@@ -131,10 +131,17 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.reference_mask_share must be in [0, 1), got {self.cfg.reference_mask_share}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
             raise ValueError(f"refiner.reference_consistent_share must be in (0, 1], got {self.cfg.reference_consistent_share}")
-        if self.cfg.adapt_map_iterations < 0 or not (self.cfg.adapt_map_sh_lr >= 0 and self.cfg.adapt_map_opacity_lr >= 0
-                                                     and self.cfg.adapt_map_scale > 0):
-            raise ValueError("refiner.adapt_map_iterations, adapt_map_sh_lr and adapt_map_opacity_lr must be >= 0 and adapt_map_scale > 0, got "
-                             f"{self.cfg.adapt_map_iterations}, {self.cfg.adapt_map_sh_lr}, {self.cfg.adapt_map_opacity_lr}, {self.cfg.adapt_map_scale}")
+        adaptation_rules = {  # key: (valid, what it must be)
+            "adapt_map_iterations": (self.cfg.adapt_map_iterations >= 0, ">= 0"),
+            "adapt_map_sh_lr": (self.cfg.adapt_map_sh_lr >= 0, ">= 0"),
+            "adapt_map_opacity_lr": (self.cfg.adapt_map_opacity_lr >= 0, ">= 0"),
+            "adapt_map_scale": (self.cfg.adapt_map_scale > 0, "> 0"),
+            "adapt_map_check_step": (self.cfg.adapt_map_check_step >= 0, ">= 0"),
+            "adapt_map_min_gain": (0.0 <= self.cfg.adapt_map_min_gain < 1.0, "in [0, 1)"),
+        }
+        for key, (valid, rule) in adaptation_rules.items():
+            if not valid:
+                raise ValueError(f"refiner.{key} must be {rule}, got {getattr(self.cfg, key)}")
         if not self.cfg.residual_scale > 0:
             raise ValueError(f"refiner.residual_scale must be > 0, got {self.cfg.residual_scale}")
         if self.cfg.early_stopping_levels not in ("last", "all"):
@@ -193,8 +200,9 @@ class LaplacianRefiner(Refiner):
         resolution (:mod:`.map_adaptation`); records ``map_adaptation`` and its seconds."""
         started = time.perf_counter()
         _, scaled = photos.at(camera.scaled(min(1.0, self.cfg.adapt_map_scale)), render_dtype, scene.means.device)
-        adapted, info = adapt_map(scene, renderer, scaled, self.cfg.adapt_map_iterations, self.cfg.adapt_map_sh_lr,
-                                  self.cfg.adapt_map_opacity_lr)
+        cfg = self.cfg
+        adapted, info = adapt_map(scene, renderer, scaled, cfg.adapt_map_iterations, cfg.adapt_map_sh_lr, cfg.adapt_map_opacity_lr,
+                                  cfg.adapt_map_check_step, cfg.adapt_map_min_gain)
         info["seconds"] = time.perf_counter() - started
         progress.map_adaptation = info
         return adapted

@@ -45,6 +45,8 @@ def test_adaptation_moves_the_colours_towards_the_photos_and_leaves_the_geometry
     after = float(torch.stack([photo_l1(adapted, renderer, p) for p in photos]).mean())
     assert after < 0.5 * before, (before, after)
     assert info["steps"] == 40 and info["last_loss"] < info["first_loss"]
+    opacity_error = lambda candidate: float((candidate.opacities - scene.opacities).abs().mean())  # noqa: E731
+    assert opacity_error(adapted) < 0.7 * opacity_error(wrong), (opacity_error(adapted), opacity_error(wrong))
     for name in ("means", "quats", "scales"):
         assert torch.equal(getattr(adapted, name), getattr(wrong, name))
     assert not adapted.sh.requires_grad and not adapted.opacities.requires_grad
@@ -98,7 +100,21 @@ def test_the_refiner_adapts_a_copy_and_records_it(world):
     assert not torch.equal(plain.cam_from_world, adapted.cam_from_world)  # the adapted map is what it refines against
 
 
-@pytest.mark.parametrize("bad", [dict(adapt_map_iterations=-1), dict(adapt_map_sh_lr=-0.1), dict(adapt_map_scale=0.0)])
+@pytest.mark.parametrize("bad", [dict(adapt_map_iterations=-1), dict(adapt_map_sh_lr=-0.1), dict(adapt_map_scale=0.0),
+                                 dict(adapt_map_min_gain=1.0), dict(adapt_map_check_step=-2)])
 def test_bad_adaptation_settings_are_refused_naming_them(bad):
     with pytest.raises(ValueError, match="adapt_map"):
         LaplacianRefiner(LaplacianRefinerConfig(**bad))
+
+
+def test_a_map_that_already_reproduces_the_photos_is_kept(world):
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    photos = _photos(scene, camera, poses, renderer)
+    g = torch.Generator().manual_seed(3)
+    noisy = [replace(p, image=p.image + 0.05 * torch.randn(p.image.shape, generator=g)) for p in photos]  # noise no colour explains
+    kept, info = adapt_map(scene, renderer, noisy, 40, 0.01, 0.05, check_step=5, min_gain=0.1)
+    assert kept is scene and info["kept_map"] and info["steps"] == 5 and "the map as it is" in info["stop"]
+    wrong = _noisy_copy(scene)  # the same check lets a map the photos correct through
+    adapted, info = adapt_map(wrong, renderer, photos, 40, 0.05, 0.1, check_step=5, min_gain=0.1)
+    assert adapted is not wrong and "kept_map" not in info and info["steps"] == 40
