@@ -22,6 +22,7 @@ pipeline:
   relpose_min_confidence: 0.0  # src/models/pose_distance_search.py: Reloc3r's rotation is always applied
 refiner:  # src/models/pose_render_optimizer.py, scripts/run_workflow.py defaults
   reference_mask_share: 0.0
+  adapt_map_iterations: 0  # the map as it is
   iterations: 200
   lr: 0.0018  # learning_rate 1e-3 x 1.8 for both parameter groups
   cosine_annealing: true

@@ -9,3 +9,4 @@ pipeline:
   refine_photos: 0
 refiner:
   reference_mask_share: 0.0
+  adapt_map_iterations: 0  # the map as it is

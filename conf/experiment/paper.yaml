@@ -28,6 +28,7 @@ searcher:
   search_long_side: 1600  # released: candidates compared at a long side of 1600 px (never upscaled)
 refiner:
   reference_mask_share: 0.0  # no database photos in the mask
+  adapt_map_iterations: 0  # the map as it is (no colours fitted to database photos)
   iterations: 200  # Sec. IV-A: Adam, lr 0.018, cosine annealing, capped at 200 iterations
   lr: 0.018
   cosine_annealing: true
