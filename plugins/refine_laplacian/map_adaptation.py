@@ -31,8 +31,8 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
     """A copy of ``scene`` whose ``sh`` ``[N, K, 3]`` and ``opacities`` ``[N]`` took ``iterations`` Adam
     steps on the mean over ``photos`` of the L1 between each photo ``[h, w, 3]`` and the render at its
     pose. Returns the copy and what happened: the first and last loss, the steps taken and, where it
-    stopped early, ``stop`` (why). A non-finite loss or gradient keeps the last finite copy (the map
-    itself when that is the first step), as does a renderer without Gaussian gradients.
+    stopped early, ``stop`` (why). A non-finite loss or gradient, or a renderer without Gaussian
+    gradients, returns the map itself: the refinement goes on against the map as it is.
 
     ``check_step`` > 0: where the loss after that many steps has not fallen by at least ``min_gain``
     (a share of the first loss), the map already reproduces the photos about as well as its colours
@@ -44,34 +44,28 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
     clamped = scene.opacities.detach().clamp(OPACITY_CLAMP, 1.0 - OPACITY_CLAMP)
     opacity_logits = torch.logit(clamped).requires_grad_(True)
     optimizer = torch.optim.Adam([{"params": [sh], "lr": sh_lr}, {"params": [opacity_logits], "lr": opacity_lr}])
-    adapted = scene
     for step in range(iterations):
         candidate = replace(scene, sh=sh, opacities=torch.sigmoid(opacity_logits))
         optimizer.zero_grad(set_to_none=True)
         loss = torch.stack([photo_l1(candidate, renderer, photo) for photo in photos]).mean()
         value = float(loss.detach())
         if not math.isfinite(value):
-            info["stop"] = f"non-finite loss at step {step}"
-            break
+            return scene, {**info, "stop": f"non-finite loss at step {step}: the map as it is"}
         if not loss.requires_grad:  # a renderer without Gaussian gradients (the interface asks for them, not all give them)
-            info["stop"] = "the renderer gives no gradient for the Gaussians' colours or opacities"
-            break
-        loss.backward()
-        if not all(bool(torch.isfinite(p.grad).all()) for p in (sh, opacity_logits) if p.grad is not None):
-            info["stop"] = f"non-finite gradient at step {step}"
-            break
+            return scene, {**info, "stop": "the renderer gives no gradient for the Gaussians' colours or opacities"}
         info.setdefault("first_loss", value)
         info["last_loss"] = value
         if check_step and step == check_step and value >= (1.0 - min_gain) * info["first_loss"]:
             info.update(kept_map=True, stop=f"the photos' loss fell by {1.0 - value / info['first_loss']:.1%} in {step} steps "
                                             f"(less than {min_gain:.0%}): the map as it is")
             return scene, info
-        adapted = replace(scene, sh=sh.detach().clone(), opacities=torch.sigmoid(opacity_logits).detach())
+        loss.backward()
+        if not all(bool(torch.isfinite(p.grad).all()) for p in (sh, opacity_logits) if p.grad is not None):
+            return scene, {**info, "stop": f"non-finite gradient at step {step}: the map as it is"}
         optimizer.step()
         info["steps"] = step + 1
-    else:  # the last step's parameters, never rendered, are the result
-        adapted = replace(scene, sh=sh.detach(), opacities=torch.sigmoid(opacity_logits).detach())
-    return adapted, info
+    # the parameters after the last step (never rendered here) are the copy's
+    return replace(scene, sh=sh.detach(), opacities=torch.sigmoid(opacity_logits).detach()), info
 
 
 def photo_l1(scene: GaussianScene, renderer: Renderer, photo: ReferencePhoto) -> torch.Tensor:
