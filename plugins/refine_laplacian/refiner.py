@@ -1,6 +1,8 @@
 """LaplacianRefiner: Phase-3 photometric 6-DoF refinement (paper Sec. III-D), as the paper's steps.
 
-For each pyramid level (one level in the paper):
+Given database photos near the query (``references``), a copy of the map whose colours and
+opacities were fitted to them comes first (:mod:`.map_adaptation`; not in the paper). Then, for each
+pyramid level (one level in the paper):
 
 1. render at the level's initial pose T0 and choose the mask from it (Eqs. laplacian_score and
    binary_mask; :mod:`.masks`);
@@ -167,9 +169,11 @@ class LaplacianRefiner(Refiner):
     ) -> RefineResult:
         """Refine ``init_cam_from_world`` ``[4, 4]`` for ``query`` ``[H, W, 3]``.
 
-        ``references``: database photos with poses near the query; with ``refiner.reference_weight``
-        > 0 the loss adds the query against each of them warped through the map's depth
-        (:mod:`.reference_photos`). ``pose_history[i]`` is the pose rendered at iteration i (``[0]`` the initial pose) and
+        ``references``: database photos with poses near the query; with ``refiner.adapt_map_iterations``
+        > 0 a copy of the map's colours and opacities is first fitted to them (:mod:`.map_adaptation`)
+        and refined against; with ``refiner.reference_mask_share`` > 0 the pixels where the render
+        disagrees most with them leave the mask; with ``refiner.reference_weight`` > 0 the loss adds
+        the query against each of them warped through the map's depth (:mod:`.reference_photos`). ``pose_history[i]`` is the pose rendered at iteration i (``[0]`` the initial pose) and
         ``loss_history[i]`` its loss at that iteration's resolution. The returned pose is the
         best-loss pose of the finest pyramid level reached.
         """
