@@ -202,9 +202,8 @@ class LaplacianRefiner(Refiner):
                      photos: ReferencePhotos, progress: Progress) -> GaussianScene:
         """A copy of the map with its colours and opacities fitted to the photos at the finest level's
         resolution (:mod:`.map_adaptation`); records ``map_adaptation`` and its seconds."""
-        started = time.perf_counter()
-        _, scaled = photos.at(camera.scaled(min(1.0, self.cfg.adapt_map_scale)), render_dtype, scene.means.device)
-        cfg = self.cfg
+        cfg, started = self.cfg, time.perf_counter()
+        _, scaled = photos.at(camera.scaled(min(1.0, cfg.adapt_map_scale)), render_dtype, scene.means.device)
         adapted, info = adapt_map(scene, renderer, scaled, cfg.adapt_map_iterations, cfg.adapt_map_sh_lr, cfg.adapt_map_opacity_lr,
                                   cfg.adapt_map_check_step, cfg.adapt_map_min_gain)
         info["seconds"] = time.perf_counter() - started

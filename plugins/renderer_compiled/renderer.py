@@ -84,7 +84,6 @@ class CompiledRenderer(Renderer):
         )
 
 
-
 def needed_tiles(pixels: torch.Tensor, num_poses: int, view: View) -> np.ndarray:
     """``[B tiles]`` uint8: 1 for each tile of each image with a wanted pixel; ``pixels`` ``[H, W]`` (every
     pose) or ``[B, H, W]`` bool. ValueError naming the shape when it fits neither."""
