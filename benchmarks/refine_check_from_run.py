@@ -1,11 +1,13 @@
 """Benchmark: the refine check (``pipeline.refine_check_chi2``) applied to the recorded poses of runs.
 
-For every query of each run directory with a Phase-2 and a Phase-3 pose, the run's searcher builds
-its check at the Phase-2 pose (``Searcher.pose_check``: for ``searcher=pnp`` the query matched with
-the render there, PnP solved again) and the Phase-3 pose is pulled back where the check rejects it
-(:mod:`lsgsfw.pose_check`), as the pipeline does since the check exists. One row per preset (the run
-folders' ``<preset>-s<seed>`` names pooled), the recorded Phase 3 against the checked one: recall at
-0.1°/0.2 m and 1°/10 m, median rotation / centre / reprojection-equivalent error, queries changed:
+For every query of each run directory with a Phase-2 and a Phase-3 pose, the refiner's own pose is
+recovered (a recorded Phase 3 that the run's check pulled back is moved out along the same geodesic)
+and checked two ways: by the run's searcher's check built at the Phase-2 pose
+(``Searcher.pose_check``: for ``searcher=pnp`` the query matched with the render there, PnP solved
+again) and by the check built at the refined pose itself (``pipeline.refine_check_at``). The pose is
+pulled back where a check rejects it (:mod:`lsgsfw.pose_check`). One row per preset (the run
+folders' ``<preset>-s<seed>`` names pooled): recall at 0.1°/0.2 m and 1°/10 m, median rotation /
+centre / reprojection-equivalent error of the unchecked and both checked poses, queries changed:
 
     python benchmarks/refine_check_from_run.py runs/family/default/*-s0 runs/family/default/*-s3 [--chi2 16.8]
 """
@@ -25,12 +27,24 @@ from phase23_cases import load_run, print_machine  # noqa: E402
 
 from lsgsfw.eval.family import RUN_NAME  # noqa: E402
 from lsgsfw.eval.reprojection import phase_reprojection_px  # noqa: E402
-from lsgsfw.geometry import center_error, pose_from_qvec_tvec, rotation_error_deg  # noqa: E402
+from lsgsfw.geometry import center_error, pose_from_qvec_tvec, pose_midpoint, rotation_error_deg  # noqa: E402
 from lsgsfw.plugin import get_plugin_system  # noqa: E402
 
 
+def refined_before_check(record: dict, phase3: torch.Tensor, best: torch.Tensor | None) -> torch.Tensor:
+    """The refiner's own pose of a run whose recorded Phase 3 was pulled back by the check: the pull-back
+    put it at ``kept`` on the geodesic from the check's best pose, so the refined pose lies at ``1 / kept``."""
+    recorded = ((record.get("diagnostics") or {}).get("refine_check") or {})
+    kept = recorded.get("kept", 1.0)
+    if best is None or not 0.0 < kept < 1.0:
+        return phase3
+    return pose_midpoint(best, phase3, 1.0 / kept)
+
+
 def check_run(run_dir: Path, threshold: float) -> list[dict]:
-    """Per query: errors (rot, ctr, px) of the recorded Phase 3 and of the checked pose, chi2, kept share."""
+    """Per query: errors (rot, ctr, px) of the refiner's pose (``refined``, before any check), of it
+    checked at the Phase-2 pose (``at search``) and checked at its own pose (``at refined``); chi2 and
+    kept share of both checks."""
     cfg, dataset, scene, renderer = load_run(run_dir)
     searcher = get_plugin_system().registry.create("searcher", cfg.searcher)
     views = {view.name: view for view in dataset.queries}
@@ -41,16 +55,25 @@ def check_run(run_dir: Path, threshold: float) -> list[dict]:
         if "2" not in phases or "3" not in phases or record["name"] not in views:
             continue
         view = views[record["name"]]
+        image = view.load_image()
         phase2, phase3 = (pose_from_qvec_tvec(phases[p]["qvec"], phases[p]["tvec"]).double() for p in ("2", "3"))
-        check = searcher.pose_check(view.load_image(), view.camera, phase2, scene, renderer)
-        checked, kept, chi2 = (phase3, 1.0, float("nan")) if check is None else check.pull_back(phase3, threshold)
+        at_search = searcher.pose_check(image, view.camera, phase2, scene, renderer)
+        refined = refined_before_check(record, phase3, None if at_search is None else at_search.best)
+        at_refined = searcher.pose_check(image, view.camera, refined, scene, renderer)
+        row = {"name": record["name"]}
+        poses = {"refined": refined}
+        for label, check in (("at search", at_search), ("at refined", at_refined)):
+            poses[label], row[f"kept {label}"], row[f"chi2 {label}"] = ((refined, 1.0, float("nan")) if check is None
+                                                                      else check.pull_back(refined, threshold))
         truth = view.cam_from_world.double()
-        pixels = phase_reprojection_px(scene, renderer, view.camera, truth, {"recorded": phase3, "checked": checked})
-        row = {"name": record["name"], "chi2": chi2, "kept": kept}
-        for label, pose in (("recorded", phase3), ("checked", checked)):
+        pixels = phase_reprojection_px(scene, renderer, view.camera, truth, poses)
+        for label, pose in poses.items():
             row[label] = (float(rotation_error_deg(pose, truth)), float(center_error(pose, truth)), pixels[label])
         rows.append(row)
     return rows
+
+
+ARMS = ("refined", "at search", "at refined")  # no check, the check built at the Phase-2 pose, at the refined pose
 
 
 def summary(rows: list[dict], label: str) -> str:
@@ -78,18 +101,18 @@ def main(argv: list[str]) -> int:
         rows = check_run(run_dir, args.chi2)
         by_preset.setdefault(match["preset"] if match else run_dir.name, []).extend(rows)
         for row in rows:
-            if row["kept"] < 1.0:
-                print(f"  {run_dir.name} {row['name']}: chi2 {row['chi2']:.1f}, kept {row['kept']:.2f}: "
-                      f"{row['recorded'][0]:.3f}° / {row['recorded'][1]:.3f} m -> {row['checked'][0]:.3f}° / {row['checked'][1]:.3f} m", flush=True)
-    print(f"\nthreshold chi2 {args.chi2}; per preset: within 0.1°/0.2 m / within 1°/10 m | medians, recorded Phase 3 -> checked\n")
+            for arm in ARMS[1:]:
+                if row[f"kept {arm}"] < 1.0:
+                    print(f"  {run_dir.name} {row['name']} check {arm}: chi2 {row[f'chi2 {arm}']:.1f}, kept {row[f'kept {arm}']:.2f}: "
+                          f"{row['refined'][0]:.3f}° / {row['refined'][1]:.3f} m -> {row[arm][0]:.3f}° / {row[arm][1]:.3f} m", flush=True)
+    print(f"\nthreshold chi2 {args.chi2}; per preset: within 0.1°/0.2 m / within 1°/10 m | medians; " + " -> ".join(ARMS) + "\n")
     pooled: list[dict] = []
-    for preset, rows in sorted(by_preset.items()):
-        pooled += rows
-        changed = sum(row["kept"] < 1.0 for row in rows)
-        print(f"{preset:24s} n={len(rows):3d} changed {changed:2d} | {summary(rows, 'recorded')}  ->  {summary(rows, 'checked')}")
-    if len(by_preset) > 1:
-        print(f"{'all':24s} n={len(pooled):3d} changed {sum(r['kept'] < 1.0 for r in pooled):2d} | "
-              f"{summary(pooled, 'recorded')}  ->  {summary(pooled, 'checked')}")
+    for preset, rows in sorted(by_preset.items()) + ([("all", None)] if len(by_preset) > 1 else []):
+        rows = pooled if rows is None else rows
+        if preset != "all":
+            pooled += rows
+        changed = " ".join(str(sum(row[f"kept {arm}"] < 1.0 for row in rows)) for arm in ARMS[1:])
+        print(f"{preset:24s} n={len(rows):3d} changed {changed:5s} | " + "  ->  ".join(summary(rows, arm) for arm in ARMS))
     return 0
 
 

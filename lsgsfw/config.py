@@ -64,6 +64,11 @@ class PipelineConfig:
     # lsgsfw/pose_check.py): where their chi2 (6 dof) exceeds this, the pose is pulled back towards their
     # best pose until it does not. 16.8: the test's 1 % level. inf: off (the paper)
     refine_check_chi2: float = 16.8
+    # Where the searcher matches the query for that check: at the refined pose (its correspondences then
+    # come from the view the pose claims; a Phase 2 that was wrong does not pull back a refinement that
+    # fixed it) or at the Phase-2 pose (before 2026-12-22). Dev seeds (benchmarks/refine_check_from_run.py):
+    # Gaussian 138 = 138 of 140 within 0.1 deg / 0.2 m; photo fields_high median 0.201 -> 0.169 deg
+    refine_check_at: str = choice("refined", ("refined", "search"))
     # A Phase-2 candidate whose search reports at least this confidence (SearchResult.diagnostics
     # ["confidence"]; searcher=pnp: inliers / 100) is taken without searching the remaining
     # candidates (retrieval puts the best-verified one first). inf: search every candidate.

@@ -65,7 +65,8 @@ class Localizer:
     retry_search_with_photo: bool = False  # no result from the renders: search again with the database photos
     database: list[View] = field(default_factory=list)  # the real database views, for refine_photos
     refine_photos: int = 0  # database photos nearest to the Phase-2 pose handed to the refiner
-    refine_check_chi2: float = math.inf  # the refined pose pulled back where Phase 2's correspondences reject it
+    refine_check_chi2: float = math.inf  # the refined pose pulled back where the searcher's correspondences reject it
+    refine_check_at: str = "refined"  # the pose whose render the query is matched with for that check (or "search")
 
     def localize(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> QueryOutcome:
         """Fill ``outcome`` phase by phase (so that a failure keeps the earlier phases)."""
@@ -83,15 +84,17 @@ class Localizer:
         return outcome
 
     def _check_refined(self, query: torch.Tensor, camera: Camera, outcome: QueryOutcome) -> None:
-        """``refine_check_chi2``: where the searcher's correspondences at the Phase-2 pose reject the
-        refined pose (chi2 above the threshold), it is pulled back towards their best pose just far
-        enough (:mod:`lsgsfw.pose_check`). A check that cannot be made leaves the pose as refined."""
+        """``refine_check_chi2``: where the searcher's correspondences (the query matched with the render
+        at the refined pose, or at the Phase-2 pose: ``refine_check_at``) reject the refined pose (chi2
+        above the threshold), it is pulled back towards their best pose just far enough
+        (:mod:`lsgsfw.pose_check`). A check that cannot be made leaves the pose as refined."""
         if not math.isfinite(self.refine_check_chi2):
             return
         t0 = time.perf_counter()
-        info: dict[str, Any] = {"threshold": self.refine_check_chi2}
+        info: dict[str, Any] = {"threshold": self.refine_check_chi2, "at": self.refine_check_at}
+        matched_at = outcome.poses[3] if self.refine_check_at == "refined" else outcome.poses[2]
         try:
-            check = self.stages.searcher.pose_check(query, camera, outcome.poses[2], self.scene, self.stages.renderer)
+            check = self.stages.searcher.pose_check(query, camera, matched_at, self.scene, self.stages.renderer)
         except Exception as error:  # noqa: BLE001 -- the refined pose stands; the reason is recorded
             check, info["error"] = None, f"{type(error).__name__}: {error}"
         if check is None:

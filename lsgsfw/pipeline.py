@@ -246,7 +246,8 @@ def make_localizer(cfg: DictConfig, stages: Stages, scene, database: list | None
                      min_confidence=pipeline.min_confidence, accept_search_confidence=pipeline.accept_search_confidence,
                      anchor_min_alpha=pipeline.anchor_min_alpha, anchor_radius=pipeline.anchor_radius,
                      retry_search_with_photo=pipeline.retry_search_with_photo, database=list(database or []),
-                     refine_photos=refine_photo_count(cfg, stages.refiner), refine_check_chi2=pipeline.refine_check_chi2)
+                     refine_photos=refine_photo_count(cfg, stages.refiner), refine_check_chi2=pipeline.refine_check_chi2,
+                     refine_check_at=pipeline.refine_check_at)
 
 
 def run_localization(cfg: DictConfig) -> dict[str, Any]:

@@ -151,6 +151,7 @@ class TestSettings:
             ("dataset.preset=huge", ["dataset.preset=huge", "tiny", "small"]),
             ("query.shard=3", ["query.shard=3", "query.num_shards=1"]),
             ("pipeline.refine_check_chi2=0", ["pipeline.refine_check_chi2=0.0", "must be > 0"]),
+            ("pipeline.refine_check_at=phase2", ["pipeline.refine_check_at=phase2", "valid: refined, search"]),
         ],
     )
     def test_bad_value_is_refused_before_the_dataset_is_loaded(self, tmp_path, capsys, override, expected):

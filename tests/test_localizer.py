@@ -257,6 +257,58 @@ def test_a_refined_pose_the_pnp_matches_reject_is_pulled_back_and_the_check_reco
     assert "refine_check" in checked.timings
 
 
+class _TruthRefiner:
+    """A test double of the Refiner: returns the true pose it was built with, whatever the start."""
+
+    def __init__(self, truth):
+        self.truth = truth
+
+    def refine(self, query, camera, init_cam_from_world, scene, renderer, **extra):
+        from lsgsfw.types import RefineResult
+
+        return RefineResult(cam_from_world=self.truth.clone(), best_loss=0.0, pose_history=self.truth[None], loss_history=torch.zeros(1))
+
+
+def test_the_check_is_matched_at_the_refined_pose_so_a_wrong_phase_2_does_not_pull_a_right_refinement_back(setting):
+    """A test double of the searcher whose correspondences are those of the render it is matched with
+    (its best pose is the pose it is matched at): a Phase-2 pose 1 deg off rejects the true pose,
+    the refined pose itself accepts it."""
+    from lsgsfw.geometry.projection import project_to_pixels
+    from lsgsfw.geometry import se3_exp
+    from lsgsfw.pose_check import PoseCheck
+
+    renderer, camera, database, retriever = setting
+    gt = _pose(1.9, 1.2, height=3.6, yaw_deg=8.0)
+    skewed = se3_exp(torch.tensor([0.0, 0.0, 0.0, math.radians(1.0), 0.0, 0.0], dtype=torch.float64)) @ gt.double()
+
+    class RenderMatchedSearcher(type(_component("searcher", "pnp"))):
+        def search(self, problem, scene, renderer):
+            from lsgsfw.types import SearchResult
+
+            return SearchResult(cam_from_world=skewed.clone(), loss=0.0, candidate_centers=torch.zeros(1, 3),
+                                candidate_losses=torch.zeros(1))
+
+        def pose_check(self, query, camera, cam_from_world, scene, renderer):
+            grid = torch.stack(torch.meshgrid(torch.linspace(0.0, 4.0, 6), torch.linspace(0.0, 4.0, 6), indexing="ij"), -1).reshape(-1, 2)
+            points = torch.cat([grid, torch.zeros(grid.shape[0], 1)], 1).double()
+            pose = cam_from_world.double()
+            u, v, _ = project_to_pixels(points @ pose[:3, :3].T + pose[:3, 3], camera)
+            noise = 0.3 * torch.sin(torch.arange(2 * points.shape[0], dtype=torch.float64)).reshape(-1, 2)  # fixed, not random
+            return PoseCheck(points, torch.stack([u, v], -1) + noise, camera, pose)
+
+    searcher = RenderMatchedSearcher(OmegaConf.structured(get_registry().get("searcher", "pnp").schema))
+    stages = Stages(renderer, retriever, _component("relpose", "opencv"), searcher, _TruthRefiner(gt.double()))
+    query = renderer.render(None, camera, gt).rgb.float()
+    at_refined = Localizer(stages, ground_grid_scene(), refine_check_chi2=16.8).localize(query, camera, QueryOutcome())
+    assert at_refined.diagnostics["refine_check"]["at"] == "refined"
+    assert at_refined.diagnostics["refine_check"]["kept"] == 1.0
+    assert float(rotation_error_deg(at_refined.poses[3], gt)) < 1e-6
+    at_search = Localizer(stages, ground_grid_scene(), refine_check_chi2=16.8, refine_check_at="search").localize(query, camera, QueryOutcome())
+    assert at_search.diagnostics["refine_check"]["at"] == "search"
+    assert at_search.diagnostics["refine_check"]["kept"] < 0.5
+    assert float(rotation_error_deg(at_search.poses[3], gt)) > 0.5
+
+
 def test_a_check_that_cannot_be_made_leaves_the_refined_pose(setting):
     renderer, camera, database, retriever = setting
 
