@@ -7,7 +7,9 @@ database photos nearest to the query were taken at known poses of the same surfa
 steps on the spherical harmonics and opacity logits of a copy of the map, L1 of the render at each
 photo's pose against that photo, move the map's colours toward the scene's where the query looks.
 Geometry (means, scales, rotations) stays fixed, so the map cannot follow a photo by moving, and the
-copy is used for this refinement only.
+copy is used for this refinement only. The steps render and update only the Gaussians that may reach
+one of the photos (:func:`lsgsfw.view_culling.seen_part`; the same renders), so their cost follows the
+part of the map the photos see, not the map's size.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import torch
 
 from lsgsfw.interfaces import Renderer
 from lsgsfw.types import GaussianScene
+from lsgsfw.view_culling import seen_part
 
 from .reference_photos import ReferencePhoto
 
@@ -40,12 +43,15 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
     info: dict[str, Any] = {"steps": 0}
     if iterations <= 0 or not photos:
         return scene, info
-    sh = scene.sh.detach().clone().requires_grad_(True)
-    clamped = scene.opacities.detach().clamp(OPACITY_CLAMP, 1.0 - OPACITY_CLAMP)
+    seen = seen_part(scene, [(photo.camera, photo.cam_from_world) for photo in photos])
+    part = scene if seen.shape[0] == scene.means.shape[0] else scene.subset(seen)
+    info["gaussians"] = int(seen.shape[0])
+    sh = part.sh.detach().clone().requires_grad_(True)
+    clamped = part.opacities.detach().clamp(OPACITY_CLAMP, 1.0 - OPACITY_CLAMP)
     opacity_logits = torch.logit(clamped).requires_grad_(True)
     optimizer = torch.optim.Adam([{"params": [sh], "lr": sh_lr}, {"params": [opacity_logits], "lr": opacity_lr}])
     for step in range(iterations):
-        candidate = replace(scene, sh=sh, opacities=torch.sigmoid(opacity_logits))
+        candidate = replace(part, sh=sh, opacities=torch.sigmoid(opacity_logits))
         optimizer.zero_grad(set_to_none=True)
         loss = torch.stack([photo_l1(candidate, renderer, photo) for photo in photos]).mean()
         value = float(loss.detach())
@@ -65,7 +71,16 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
         optimizer.step()
         info["steps"] = step + 1
     # the parameters after the last step (never rendered here) are the copy's
-    return replace(scene, sh=sh.detach(), opacities=torch.sigmoid(opacity_logits).detach()), info
+    return _with_part(scene, seen, sh.detach(), torch.sigmoid(opacity_logits).detach()), info
+
+
+def _with_part(scene: GaussianScene, seen: torch.Tensor, sh: torch.Tensor, opacities: torch.Tensor) -> GaussianScene:
+    """A copy of ``scene`` whose Gaussians ``seen`` ``[M]`` (indices) take ``sh`` ``[M, K, 3]`` and ``opacities`` ``[M]``."""
+    if seen.shape[0] == scene.means.shape[0]:
+        return replace(scene, sh=sh, opacities=opacities)
+    full_sh, full_opacities = scene.sh.detach().clone(), scene.opacities.detach().clone()
+    full_sh[seen], full_opacities[seen] = sh.to(full_sh.dtype), opacities.to(full_opacities.dtype)
+    return replace(scene, sh=full_sh, opacities=full_opacities)
 
 
 def photo_l1(scene: GaussianScene, renderer: Renderer, photo: ReferencePhoto) -> torch.Tensor:

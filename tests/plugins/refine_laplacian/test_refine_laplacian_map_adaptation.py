@@ -118,3 +118,22 @@ def test_a_map_that_already_reproduces_the_photos_is_kept(world):
     wrong = _noisy_copy(scene)  # the same check lets a map the photos correct through
     adapted, info = adapt_map(wrong, renderer, photos, 40, 0.05, 0.1, check_step=5, min_gain=0.1)
     assert adapted is not wrong and "kept_map" not in info and info["steps"] == 40
+
+
+def test_gaussians_no_photo_sees_change_nothing_and_are_left_as_they_are(world):
+    """The steps work on the part of the map the photos may see (lsgsfw/view_culling.py): a map with
+    a second, far copy of the ground adapts its seen part as the map alone does, and the copy keeps its colours."""
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    photos = _photos(scene, camera, poses, renderer)
+    wrong = _noisy_copy(scene)
+    far = replace(wrong, means=wrong.means + torch.tensor([50.0, 0.0, 0.0], dtype=wrong.dtype))
+    both = replace(wrong, **{name: torch.cat([getattr(wrong, name), getattr(far, name)]) for name in ("means", "quats", "scales", "opacities", "sh")})
+    alone, alone_info = adapt_map(wrong, renderer, photos, 15, 0.05, 0.1)
+    adapted, info = adapt_map(both, renderer, photos, 15, 0.05, 0.1)
+    n = wrong.means.shape[0]
+    assert info["gaussians"] <= n and alone_info["gaussians"] == info["gaussians"]
+    assert info["last_loss"] == pytest.approx(alone_info["last_loss"], rel=1e-6)
+    assert torch.allclose(adapted.sh[:n], alone.sh, atol=1e-6) and torch.allclose(adapted.opacities[:n], alone.opacities, atol=1e-6)
+    assert torch.equal(adapted.sh[n:], far.sh) and torch.equal(adapted.opacities[n:], far.opacities)
+    assert not torch.equal(adapted.sh[:n], wrong.sh) and torch.equal(both.sh[:n], wrong.sh)  # a copy; the map is untouched
