@@ -120,7 +120,7 @@ def build_stages(cfg: DictConfig) -> Stages:
     renderer = _create("renderer", cfg.renderer)
     check_renderer_device(renderer, cfg.renderer.name, pipeline_device(cfg.pipeline.device))
     refiner = _create("refiner", cfg.refiner) if phases >= 3 else None
-    refine_photo_count(cfg, refiner)  # a refiner that takes none, given some explicitly: refused now
+    refine_photo_count(cfg, refiner, announce=False)  # a refiner that takes none, given some explicitly: refused now
     return Stages(
         renderer=renderer,
         retriever=_create("retriever", cfg.retriever),
@@ -223,18 +223,20 @@ def start_process(cfg: DictConfig) -> None:
     configure_process(cfg.pipeline.num_threads, cfg.pipeline.allocator)
 
 
-def refine_photo_count(cfg: DictConfig, refiner) -> int:
+def refine_photo_count(cfg: DictConfig, refiner, announce: bool = True) -> int:
     """The database photos handed to ``refiner`` per query: ``pipeline.refine_photos`` where its
     ``refine()`` takes ``references``; none to one that does not (a refiner written before them),
-    unless the setting was changed from its default, which is refused (ConfigError naming both)."""
+    unless the setting was changed from its default, which is refused (ConfigError naming both).
+    ``announce``: log that the default's photos do not apply (once per run: when the localizer is made)."""
     count = cfg.pipeline.refine_photos
     if refiner is None or count <= 0 or "references" in inspect.signature(refiner.refine).parameters:
         return count
     if count != PipelineConfig.refine_photos:
         raise ConfigError(f"pipeline.refine_photos={count}: refiner={cfg.refiner.name} takes no database "
                           "photos (its refine() has no `references` argument); set pipeline.refine_photos=0")
-    log.info("refiner=%s takes no database photos (no `references` argument): pipeline.refine_photos=%d does not apply",
-             cfg.refiner.name, count)
+    if announce:
+        log.info("refiner=%s takes no database photos (no `references` argument): pipeline.refine_photos=%d does not apply",
+                 cfg.refiner.name, count)
     return 0
 
 

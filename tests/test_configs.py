@@ -93,10 +93,10 @@ def test_refine_photos_set_for_a_refiner_that_takes_none_is_refused_at_build(mon
     # the default's photos simply do not reach such a refiner
     cfg = compose("config", overrides=[])
     assert cfg.pipeline.refine_photos == 3
-    stages = pipeline.build_stages(cfg)
     with caplog.at_level("INFO", logger="lsgsfw"):
+        stages = pipeline.build_stages(cfg)
         assert pipeline.make_localizer(cfg, stages, scene=None).refine_photos == 0
-    assert "refiner=laplacian takes no database photos" in caplog.text
+    assert caplog.text.count("refiner=laplacian takes no database photos") == 1  # said once per run
     with pytest.raises(ConfigError, match=r"pipeline.refine_photos=4: refiner=laplacian takes no database photos"):
         pipeline.make_localizer(compose("config", overrides=["pipeline.refine_photos=4"]), stages, scene=None)
 
