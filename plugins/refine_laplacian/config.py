@@ -89,6 +89,12 @@ class LaplacianRefinerConfig:
     # it is: a map fitted to its photos gains little and would only fit their noise (0: no check)
     adapt_map_check_step: int = 10
     adapt_map_min_gain: float = 0.1
+    # render only the part of the map that may reach the refined views (lsgsfw/view_culling.py: the same pixels; a
+    # neighbourhood about the pose, built again when a pose leaves it): on a large map the renderer's per-Gaussian
+    # work follows the part the query sees. widen: the neighbourhood's frustum is wider by this share of the image's
+    # larger side on each side (0.25: ~13 deg at 60 deg field of view)
+    view_culling: bool = True
+    view_culling_widen: float = 0.25
     # the standardised L1 in numba kernels (standardized_l1.py over the whole mask, local_standardize.py per
     # neighbourhood; the same value and gradient in less time); false: the tensor version
     compiled_loss: bool = True

@@ -30,13 +30,14 @@ from lsgsfw.imaging import scale_image_and_camera
 from lsgsfw.interfaces import Refiner, Renderer
 from lsgsfw.plugin.schema import to_schema
 from lsgsfw.types import Camera, GaussianScene, RefineResult, RenderOutput, View
+from lsgsfw.view_culling import ViewNeighbourhood
 
 from .config import LaplacianRefinerConfig
 from .local_standardize import LocalStandardizedL1, standardize_locally
 from .map_adaptation import adapt_map
 from .masks import MASKS, PixelMask, PixelWeights
 from .pose_adam import CosineSchedule, PoseAdam
-from .pose_parameters import POSE_PARAMETERS, PoseParameters
+from .pose_parameters import POSE_PARAMETERS, PoseParameters, median_depth
 from .reference_photos import MIN_OVERLAP, ReferencePhotos, warp_reference
 from .residual_loss import RESIDUAL_LOSSES, residual_loss, residual_scale
 from .standardized_l1 import STD_EPS, MaskedPixels
@@ -48,6 +49,9 @@ def standardize(image: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     mean = (image * w).sum((0, 1))
     std = (((image - mean) ** 2) * w).sum((0, 1)).add(STD_EPS).sqrt()
     return (image - mean) / std
+
+
+VIEW_SETBACK = 0.25  # the view neighbourhood's apex this share of the median depth behind the camera
 
 
 @dataclass
@@ -95,6 +99,9 @@ class Progress:
     stop_details: str = ""
     loop_seconds: float = 0.0
     map_adaptation: dict[str, Any] | None = None  # what adapt_map did, where it ran
+    view_setback: float | None = None  # the view neighbourhood's apex set back by this (scene units), once known
+    view_neighbourhood: ViewNeighbourhood | None = None  # the map's part the recent renders read (refiner.view_culling)
+    view_culling: dict[str, Any] = field(default_factory=dict)  # neighbourhoods built, the last one's size
 
     def stop(self, reason: str, details: str) -> None:
         self.stop_reason, self.stop_details = reason, details
@@ -133,15 +140,16 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.reference_mask_share must be in [0, 1), got {self.cfg.reference_mask_share}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
             raise ValueError(f"refiner.reference_consistent_share must be in (0, 1], got {self.cfg.reference_consistent_share}")
-        adaptation_rules = {  # key: (valid, what it must be)
+        numeric_rules = {  # key: (valid, what it must be)
             "adapt_map_iterations": (self.cfg.adapt_map_iterations >= 0, ">= 0"),
             "adapt_map_sh_lr": (self.cfg.adapt_map_sh_lr >= 0, ">= 0"),
             "adapt_map_opacity_lr": (self.cfg.adapt_map_opacity_lr >= 0, ">= 0"),
             "adapt_map_scale": (self.cfg.adapt_map_scale > 0, "> 0"),
             "adapt_map_check_step": (self.cfg.adapt_map_check_step >= 0, ">= 0"),
             "adapt_map_min_gain": (0.0 <= self.cfg.adapt_map_min_gain < 1.0, "in [0, 1)"),
+            "view_culling_widen": (self.cfg.view_culling_widen >= 0, ">= 0"),
         }
-        for key, (valid, rule) in adaptation_rules.items():
+        for key, (valid, rule) in numeric_rules.items():
             if not valid:
                 raise ValueError(f"refiner.{key} must be {rule}, got {getattr(self.cfg, key)}")
         if not self.cfg.residual_scale > 0:
@@ -210,6 +218,23 @@ class LaplacianRefiner(Refiner):
         progress.map_adaptation = info
         return adapted
 
+    def _view_part(self, scene: GaussianScene | None, camera: Camera, cam_from_world: torch.Tensor, progress: Progress):
+        """The part of the map that may reach the view (``refiner.view_culling``; the same renders, see
+        :class:`lsgsfw.view_culling.ViewNeighbourhood`): a neighbourhood about the pose, widened by
+        ``view_culling_widen`` of the image's larger side and set back by a quarter of the median depth
+        (once the level-0 render has measured it), kept while the poses stay in it, built again where one
+        leaves it. The map itself with culling off, or before the depth is known."""
+        if not self.cfg.view_culling or scene is None or progress.view_setback is None:
+            return scene
+        hood = progress.view_neighbourhood
+        if hood is None or not hood.covers(camera, cam_from_world):
+            widen = self.cfg.view_culling_widen * max(camera.width, camera.height)
+            hood = ViewNeighbourhood(scene, camera, cam_from_world, widen, progress.view_setback)
+            progress.view_neighbourhood = hood
+            progress.view_culling["built"] = progress.view_culling.get("built", 0) + 1
+            progress.view_culling.update(gaussians=int(hood.indices.shape[0]), of=hood.total)
+        return hood.part
+
     def _optimizer(self, pose: PoseParameters):
         """Adam with the cosine schedule (paper Sec. IV-A); the schedule's period is ``scheduler_t_max``
         steps, or the iteration count."""
@@ -238,13 +263,14 @@ class LaplacianRefiner(Refiner):
         """Step 1: render at the level's initial pose; the mask (and, at the first level, the
         translation unit) come from it. None when that render is not finite."""
         with torch.no_grad():
-            first = renderer.render(scene, level.camera, pose.pose().to(render_dtype))
+            first = renderer.render(self._view_part(scene, level.camera, pose.pose(), progress), level.camera, pose.pose().to(render_dtype))
             if not (torch.isfinite(first.rgb).all() and torch.isfinite(first.alpha).all()):
                 progress.stop("non_finite_render", f"initial render of level {index} is not finite")
                 progress.tracks.append(Track())
                 return None
             if index == 0:
                 pose.calibrate(first.depth, first.alpha)
+                progress.view_setback = VIEW_SETBACK * median_depth(first.depth, first.alpha)
             weights, info = self.mask.select(first.rgb, first.alpha)
             finest = index == self.cfg.pyramid_levels - 1
             masks_level = {"all": True, "coarse": not finest, "finest": finest}[self.cfg.reference_mask_levels]
@@ -415,10 +441,11 @@ class LaplacianRefiner(Refiner):
             iteration = len(progress.losses)
             optimizer.zero_grad()
             current = pose.pose()
+            seen = self._view_part(scene, level.camera, current, progress)
             if start.wanted is None:
-                render = renderer.render(scene, level.camera, current.to(render_dtype))
+                render = renderer.render(seen, level.camera, current.to(render_dtype))
             else:
-                render = renderer.render(scene, level.camera, current.to(render_dtype), pixels=start.wanted)
+                render = renderer.render(seen, level.camera, current.to(render_dtype), pixels=start.wanted)
             loss = self._loss(render.rgb, start)
             if photos is not None:
                 reference_loss = self._reference_loss(render, current, level, start, photos)
@@ -469,5 +496,6 @@ class LaplacianRefiner(Refiner):
                 "ms_per_iteration": 1000.0 * progress.loop_seconds / max(1, len(progress.losses)),
                 "seconds": time.perf_counter() - start_time,
                 **({"map_adaptation": progress.map_adaptation} if progress.map_adaptation is not None else {}),
+                **({"view_culling": progress.view_culling} if progress.view_culling else {}),
             },
         )

@@ -251,3 +251,28 @@ def test_a_renderer_of_pixel_subsets_gets_the_mask_and_the_same_poses_come_out(w
     LaplacianRefiner(LaplacianRefinerConfig(**{**vars(cfg), "render_mask_only": False})).refine(
         case.query, case.camera, case.init_cam_from_world, None, off)
     assert off.received == []
+
+
+def test_view_culling_renders_the_seen_part_and_refines_to_the_same_poses():
+    """refiner.view_culling: the renders read only the Gaussians that may reach the view (a second,
+    far copy of the ground is never read) and the refinement is the same as on the whole map."""
+    from dataclasses import replace
+
+    from lsgsfw.testing.scenes import ground_grid_scene, nadir_pose, tiny_camera
+    from lsgsfw_plugins.renderer_compiled.renderer import CompiledRenderer
+
+    ground = ground_grid_scene(size=24, spacing=0.25)
+    far = replace(ground, means=ground.means + torch.tensor([40.0, 0.0, 0.0]))
+    scene = replace(ground, **{name: torch.cat([getattr(ground, name), getattr(far, name)]) for name in ("means", "quats", "scales", "opacities", "sh")})
+    camera, renderer = tiny_camera(40, 30, fov_deg=60), CompiledRenderer()
+    truth = nadir_pose(2.0, 0.2, -0.1)
+    query = renderer.render(scene, camera, truth).rgb
+    start = make_pose(so3_exp(torch.tensor([0.02, -0.015, 0.01], dtype=torch.float64)), torch.tensor([0.05, -0.04, 0.03], dtype=torch.float64)) @ truth.double()
+    cfg = LaplacianRefinerConfig(iterations=40, early_stopping=False)
+    culled = LaplacianRefiner(cfg).refine(query, camera, start, scene, renderer)
+    whole = LaplacianRefiner(LaplacianRefinerConfig(**{**vars(cfg), "view_culling": False})).refine(query, camera, start, scene, renderer)
+    assert torch.allclose(culled.pose_history, whole.pose_history, atol=1e-9)
+    info = culled.diagnostics["view_culling"]
+    assert info["built"] >= 1 and info["of"] == 2 * ground.means.shape[0] and info["gaussians"] <= ground.means.shape[0]
+    assert "view_culling" not in whole.diagnostics
+    assert float(rotation_error_deg(culled.pose_history[-1], start)) > 0.1  # a trajectory that went somewhere is compared
