@@ -42,7 +42,8 @@ def test_registered_and_built_from_a_dictconfig():
     assert isinstance(refiner, LaplacianRefiner) and refiner.cfg.iterations == 7
 
 
-@pytest.mark.parametrize("field,value", [("mask", "sobel"), ("translation_scale", "metres"), ("iterations", 0), ("rotation_pivot", "world")])
+@pytest.mark.parametrize("field,value", [("mask", "sobel"), ("translation_scale", "metres"), ("iterations", 0), ("rotation_pivot", "world"),
+                                         ("view_culling_widen", -0.1)])
 def test_bad_settings_are_clear_errors(field, value):
     with pytest.raises(ValueError, match=field):
         LaplacianRefiner(LaplacianRefinerConfig(**{field: value}))
