@@ -20,7 +20,9 @@ from numba import njit
 from .types import Camera, GaussianScene
 
 REACH_SIGMAS = 3.5  # > sqrt(2 ln 255) = 3.33: the alpha >= 1/255 ellipsoid of any opacity lies inside
-MARGIN_PX = 4.0  # the frustum widened by this many pixels on each side (eps2d 0.3 px^2 adds < 2 px at 3.33 sigma)
+# the frustum widened by this many pixels on each side: a screen-space blur of eps2d px^2 reaches sqrt(eps2d) 3.33 px
+# beyond a Gaussian's own footprint, 1.8 px at the renderers' default 0.3; the margin covers eps2d up to 1.4 px^2
+MARGIN_PX = 4.0
 
 
 def frustum_normals(camera: Camera, margin_px: float, dtype: torch.dtype = torch.float64) -> torch.Tensor:
