@@ -31,13 +31,20 @@ from lsgsfw.geometry import center_error, pose_from_qvec_tvec, pose_midpoint, ro
 from lsgsfw.plugin import get_plugin_system  # noqa: E402
 
 
-def refined_before_check(record: dict, phase3: torch.Tensor, best: torch.Tensor | None) -> torch.Tensor:
-    """The refiner's own pose of a run whose recorded Phase 3 was pulled back by the check: the pull-back
-    put it at ``kept`` on the geodesic from the check's best pose, so the refined pose lies at ``1 / kept``."""
+def refined_before_check(record: dict, phase3: torch.Tensor, best: torch.Tensor | None) -> torch.Tensor | None:
+    """The refiner's own pose of a run whose recorded Phase 3 was pulled back by the check: recorded
+    since 2026-12-22 (``refine_check.refined``); in older runs, whose check was built at the Phase-2
+    pose, the pull-back put it at ``kept`` on the geodesic from that check's ``best`` pose, so the
+    refined pose lies at ``1 / kept``. None where it cannot be known (a pulled-back pose of a run
+    between the two, checked at the refined pose without recording it)."""
     recorded = ((record.get("diagnostics") or {}).get("refine_check") or {})
+    if "refined" in recorded:
+        return pose_from_qvec_tvec(recorded["refined"]["qvec"], recorded["refined"]["tvec"]).double()
     kept = recorded.get("kept", 1.0)
     if best is None or not 0.0 < kept < 1.0:
         return phase3
+    if recorded.get("at", "search") != "search":
+        return None
     return pose_midpoint(best, phase3, 1.0 / kept)
 
 
@@ -59,6 +66,9 @@ def check_run(run_dir: Path, threshold: float) -> list[dict]:
         phase2, phase3 = (pose_from_qvec_tvec(phases[p]["qvec"], phases[p]["tvec"]).double() for p in ("2", "3"))
         at_search = searcher.pose_check(image, view.camera, phase2, scene, renderer)
         refined = refined_before_check(record, phase3, None if at_search is None else at_search.best)
+        if refined is None:
+            print(f"  {run_dir.name} {record['name']}: skipped, its refined pose was not recorded", flush=True)
+            continue
         at_refined = searcher.pose_check(image, view.camera, refined, scene, renderer)
         row = {"name": record["name"]}
         poses = {"refined": refined}

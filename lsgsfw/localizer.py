@@ -14,6 +14,7 @@ from typing import Any
 
 import torch
 
+from .geometry import pose_to_qvec_tvec
 from .geometry.projection import backproject_pixel
 from .interfaces import Refiner, RelPose, Renderer, Retriever, Searcher
 from .reference_views import nearest_database_views
@@ -102,6 +103,9 @@ class Localizer:
         else:
             pose, kept, chi2 = check.pull_back(outcome.poses[3], self.refine_check_chi2)
             info.update(chi2=chi2, kept=kept, correspondences=int(check.points_world.shape[0]))
+            if kept < 1.0:  # the refiner's own pose, which the phases no longer hold
+                qvec, tvec = pose_to_qvec_tvec(outcome.poses[3].double())
+                info["refined"] = {"qvec": qvec, "tvec": tvec}
             outcome.poses[3] = pose.to(outcome.poses[3])
         outcome.diagnostics["refine_check"] = info
         outcome.timings["refine_check"] = time.perf_counter() - t0

@@ -8,7 +8,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from lsgsfw.geometry import center_error, look_at, rotation_error_deg
+from lsgsfw.geometry import center_error, look_at, pose_from_qvec_tvec, rotation_error_deg
 from lsgsfw.localizer import Localizer, QueryOutcome, StageError, Stages
 from lsgsfw.plugin import get_registry
 from lsgsfw.testing import MockRenderer, ground_grid_scene, tiny_camera
@@ -307,6 +307,9 @@ def test_the_check_is_matched_at_the_refined_pose_so_a_wrong_phase_2_does_not_pu
     assert at_search.diagnostics["refine_check"]["at"] == "search"
     assert at_search.diagnostics["refine_check"]["kept"] < 0.5
     assert float(rotation_error_deg(at_search.poses[3], gt)) > 0.5
+    refined = at_search.diagnostics["refine_check"]["refined"]  # the refiner's own pose, kept for the record
+    assert torch.allclose(pose_from_qvec_tvec(refined["qvec"], refined["tvec"]), gt.double(), atol=1e-9)
+    assert "refined" not in at_refined.diagnostics["refine_check"]  # nothing pulled back, nothing to keep
 
 
 def test_a_check_that_cannot_be_made_leaves_the_refined_pose(setting):
