@@ -172,6 +172,18 @@ BREAKS = (
           '{"params": [opacity_logits], "lr": 0.0 * opacity_lr}'),),
         ("tests/plugins/refine_laplacian/test_refine_laplacian_map_adaptation.py",),
     ),
+    Break(
+        "view_culling_reach_too_short",
+        "the view test takes a Gaussian's reach as 2 standard deviations, where alpha is still above 1/255",
+        (("lsgsfw/view_culling.py", "REACH_SIGMAS = 3.5 ", "REACH_SIGMAS = 2.0 "),),
+        ("tests/test_view_culling.py",),
+    ),
+    Break(
+        "view_neighbourhood_ignores_the_apex",
+        "a view counts as inside the neighbourhood whenever its frustum's directions are, wherever its camera is",
+        (("lsgsfw/view_culling.py", "if bool((self.normals @ apex < 0).any()) or bool(", "if bool("),),
+        ("tests/test_view_culling.py", "tests/plugins/refine_laplacian/test_refine_laplacian.py"),
+    ),
 )
 
 
