@@ -25,20 +25,24 @@ REACH_SIGMAS = 3.5  # > sqrt(2 ln 255) = 3.33: the alpha >= 1/255 ellipsoid of a
 MARGIN_PX = 4.0
 
 
+def _edge_slopes(camera: Camera, margin_px: float) -> tuple[float, float, float, float]:
+    """(left, right, top, bottom): x / z and y / z of the image's edges moved out by ``margin_px``."""
+    return ((-margin_px - camera.cx) / camera.fx, (camera.width + margin_px - camera.cx) / camera.fx,
+            (-margin_px - camera.cy) / camera.fy, (camera.height + margin_px - camera.cy) / camera.fy)
+
+
 def frustum_normals(camera: Camera, margin_px: float, dtype: torch.dtype = torch.float64) -> torch.Tensor:
     """``[5, 3]`` inward unit normals (camera axes) of the planes through the camera centre and each
     image edge moved out by ``margin_px`` (x = slope z, y = slope z), and of the plane z = 0."""
-    left, right = (-margin_px - camera.cx) / camera.fx, (camera.width + margin_px - camera.cx) / camera.fx
-    top, bottom = (-margin_px - camera.cy) / camera.fy, (camera.height + margin_px - camera.cy) / camera.fy
+    left, right, top, bottom = _edge_slopes(camera, margin_px)
     normals = torch.tensor([[1.0, 0.0, -left], [-1.0, 0.0, right], [0.0, 1.0, -top], [0.0, -1.0, bottom], [0.0, 0.0, 1.0]], dtype=dtype)
     return normals / normals.norm(dim=1, keepdim=True)
 
 
 def frustum_corners(camera: Camera, margin_px: float) -> torch.Tensor:
     """``[4, 3]`` directions (camera axes, z = 1) of the frustum's edges, the image widened by ``margin_px``."""
-    xs = ((-margin_px - camera.cx) / camera.fx, (camera.width + margin_px - camera.cx) / camera.fx)
-    ys = ((-margin_px - camera.cy) / camera.fy, (camera.height + margin_px - camera.cy) / camera.fy)
-    return torch.tensor([[x, y, 1.0] for x in xs for y in ys], dtype=torch.float64)
+    left, right, top, bottom = _edge_slopes(camera, margin_px)
+    return torch.tensor([[x, y, 1.0] for x in (left, right) for y in (top, bottom)], dtype=torch.float64)
 
 
 def may_reach_view(scene: GaussianScene, camera: Camera, cam_from_world: torch.Tensor, margin_px: float = MARGIN_PX) -> torch.Tensor:

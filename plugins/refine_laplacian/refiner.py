@@ -263,7 +263,8 @@ class LaplacianRefiner(Refiner):
         """Step 1: render at the level's initial pose; the mask (and, at the first level, the
         translation unit) come from it. None when that render is not finite."""
         with torch.no_grad():
-            first = renderer.render(self._view_part(scene, level.camera, pose.pose(), progress), level.camera, pose.pose().to(render_dtype))
+            at = pose.pose()
+            first = renderer.render(self._view_part(scene, level.camera, at, progress), level.camera, at.to(render_dtype))
             if not (torch.isfinite(first.rgb).all() and torch.isfinite(first.alpha).all()):
                 progress.stop("non_finite_render", f"initial render of level {index} is not finite")
                 progress.tracks.append(Track())
