@@ -24,6 +24,7 @@ from omegaconf import OmegaConf
 
 from lsgsfw.config import SyntheticUAVConfig
 from lsgsfw.data import load_dataset
+from lsgsfw.data.synthetic_uav.presets import PRESETS
 from lsgsfw.geometry import center_error, rotation_error_deg, se3_exp
 from lsgsfw.map_order import map_in_order
 from lsgsfw.plugin import get_plugin_system
@@ -45,12 +46,14 @@ def with_far_copies(scene, extra: int, offset: float, seed: int = 0):
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--preset", default="small", help="dataset.preset of synthetic_uav (the main job's: small)")
+    parser.add_argument("--preset", default="small", choices=sorted(PRESETS), help="dataset.preset of synthetic_uav (the main job's: small)")
     parser.add_argument("--extra", type=int, default=1_500_000, help="Gaussians added outside every view")
     parser.add_argument("--offset", type=float, default=5000.0, help="how far east they lie (metres)")
     parser.add_argument("--queries", type=int, default=2, help="refine this many queries per repeat")
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(argv)
+    if args.extra < 0 or args.queries < 1 or args.repeat < 1:
+        parser.error("--extra must be >= 0, --queries and --repeat >= 1")
     configure_process(1, "keep")
     print(f"machine: {platform.platform()}, {os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} thread), "
           f"load {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
