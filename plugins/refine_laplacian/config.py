@@ -89,6 +89,8 @@ class LaplacianRefinerConfig:
     # it is: a map fitted to its photos gains little and would only fit their noise (0: no check)
     adapt_map_check_step: int = 10
     adapt_map_min_gain: float = 0.1
+    # photos rendered per adaptation step, taken in turn (a trainer's one view per step); 0: all of them every step
+    adapt_map_photos_per_step: int = 0
     # render only the part of the map that may reach the refined views (lsgsfw/view_culling.py: the same pixels; a
     # neighbourhood about the pose, built again when a pose leaves it): on a large map the renderer's per-Gaussian
     # work follows the part the query sees. widen: the neighbourhood's frustum is wider by this share of the image's

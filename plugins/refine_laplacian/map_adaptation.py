@@ -30,7 +30,8 @@ OPACITY_CLAMP = 1e-4  # opacities are clamped into [c, 1 - c] before the logit, 
 
 
 def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[ReferencePhoto], iterations: int,
-              sh_lr: float, opacity_lr: float, check_step: int = 0, min_gain: float = 0.0) -> tuple[GaussianScene, dict[str, Any]]:
+              sh_lr: float, opacity_lr: float, check_step: int = 0, min_gain: float = 0.0,
+              photos_per_step: int = 0) -> tuple[GaussianScene, dict[str, Any]]:
     """A copy of ``scene`` whose ``sh`` ``[N, K, 3]`` and ``opacities`` ``[N]`` took ``iterations`` Adam
     steps on the mean over ``photos`` of the L1 between each photo ``[h, w, 3]`` and the render at its
     pose. Returns the copy and what happened: the first and last loss, the steps taken and, where it
@@ -39,7 +40,12 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
 
     ``check_step`` > 0: where the loss after that many steps has not fallen by at least ``min_gain``
     (a share of the first loss), the map already reproduces the photos about as well as its colours
-    can, and the steps would only fit the few photos' noise: the map itself comes back (``kept_map``)."""
+    can, and the steps would only fit the few photos' noise: the map itself comes back (``kept_map``).
+
+    ``photos_per_step`` > 0: each step renders only that many of the photos, taken in turn (step ``s``
+    the photos ``s k .. s k + k - 1`` modulo their count), as a trainer takes one view per step; the
+    losses compared by the check and reported are then the mean over the photos of each one's first
+    and latest loss. 0: every photo at every step (the two readings agree)."""
     info: dict[str, Any] = {"steps": 0}
     if iterations <= 0 or not photos:
         return scene, info
@@ -50,17 +56,24 @@ def adapt_map(scene: GaussianScene, renderer: Renderer, photos: Sequence[Referen
     clamped = part.opacities.detach().clamp(OPACITY_CLAMP, 1.0 - OPACITY_CLAMP)
     opacity_logits = torch.logit(clamped).requires_grad_(True)
     optimizer = torch.optim.Adam([{"params": [sh], "lr": sh_lr}, {"params": [opacity_logits], "lr": opacity_lr}])
+    per_step = len(photos) if photos_per_step <= 0 else min(photos_per_step, len(photos))
+    first: dict[int, float] = {}  # each photo's first and latest loss
+    latest: dict[int, float] = {}
     for step in range(iterations):
         candidate = replace(part, sh=sh, opacities=torch.sigmoid(opacity_logits))
         optimizer.zero_grad(set_to_none=True)
-        loss = torch.stack([photo_l1(candidate, renderer, photo) for photo in photos]).mean()
-        value = float(loss.detach())
-        if not math.isfinite(value):
+        chosen = [(step * per_step + i) % len(photos) for i in range(per_step)]
+        losses = torch.stack([photo_l1(candidate, renderer, photos[i]) for i in chosen])
+        loss = losses.mean()
+        if not math.isfinite(float(loss.detach())):
             return scene, {**info, "stop": f"non-finite loss at step {step}: the map as it is"}
         if not loss.requires_grad:  # a renderer without Gaussian gradients (the interface asks for them, not all give them)
             return scene, {**info, "stop": "the renderer gives no gradient for the Gaussians' colours or opacities"}
-        info.setdefault("first_loss", value)
-        info["last_loss"] = value
+        for i, value in zip(chosen, losses.detach().tolist()):
+            first.setdefault(i, value)
+            latest[i] = value
+        info["first_loss"] = sum(first.values()) / len(first)
+        value = info["last_loss"] = sum(latest.values()) / len(latest)
         if check_step and step == check_step and value >= (1.0 - min_gain) * info["first_loss"]:
             info.update(kept_map=True, stop=f"the photos' loss fell by {1.0 - value / info['first_loss']:.1%} in {step} steps "
                                             f"(less than {min_gain:.0%}): the map as it is")

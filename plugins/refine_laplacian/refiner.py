@@ -147,6 +147,7 @@ class LaplacianRefiner(Refiner):
             "adapt_map_scale": (self.cfg.adapt_map_scale > 0, "> 0"),
             "adapt_map_check_step": (self.cfg.adapt_map_check_step >= 0, ">= 0"),
             "adapt_map_min_gain": (0.0 <= self.cfg.adapt_map_min_gain < 1.0, "in [0, 1)"),
+            "adapt_map_photos_per_step": (self.cfg.adapt_map_photos_per_step >= 0, ">= 0"),
             "view_culling_widen": (self.cfg.view_culling_widen >= 0, ">= 0"),
         }
         for key, (valid, rule) in numeric_rules.items():
@@ -213,7 +214,7 @@ class LaplacianRefiner(Refiner):
         cfg, started = self.cfg, time.perf_counter()
         _, scaled = photos.at(camera.scaled(min(1.0, cfg.adapt_map_scale)), render_dtype, scene.means.device)
         adapted, info = adapt_map(scene, renderer, scaled, cfg.adapt_map_iterations, cfg.adapt_map_sh_lr, cfg.adapt_map_opacity_lr,
-                                  cfg.adapt_map_check_step, cfg.adapt_map_min_gain)
+                                  cfg.adapt_map_check_step, cfg.adapt_map_min_gain, cfg.adapt_map_photos_per_step)
         info["seconds"] = time.perf_counter() - started
         progress.map_adaptation = info
         return adapted

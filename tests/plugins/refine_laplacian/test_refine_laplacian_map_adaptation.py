@@ -101,7 +101,8 @@ def test_the_refiner_adapts_a_copy_and_records_it(world):
 
 
 @pytest.mark.parametrize("bad", [dict(adapt_map_iterations=-1), dict(adapt_map_sh_lr=-0.1), dict(adapt_map_scale=0.0),
-                                 dict(adapt_map_min_gain=1.0), dict(adapt_map_check_step=-2)])
+                                 dict(adapt_map_min_gain=1.0), dict(adapt_map_check_step=-2),
+                                 dict(adapt_map_photos_per_step=-1)])
 def test_bad_adaptation_settings_are_refused_naming_them(bad):
     with pytest.raises(ValueError, match="adapt_map"):
         LaplacianRefiner(LaplacianRefinerConfig(**bad))
@@ -137,3 +138,53 @@ def test_gaussians_no_photo_sees_change_nothing_and_are_left_as_they_are(world):
     assert torch.allclose(adapted.sh[:n], alone.sh, atol=1e-6) and torch.allclose(adapted.opacities[:n], alone.opacities, atol=1e-6)
     assert torch.equal(adapted.sh[n:], far.sh) and torch.equal(adapted.opacities[n:], far.opacities)
     assert not torch.equal(adapted.sh[:n], wrong.sh) and torch.equal(both.sh[:n], wrong.sh)  # a copy; the map is untouched
+
+
+class _RecordingRenderer(TorchRenderer):
+    """renderer=torch that records the pose of every render (a test spy)."""
+
+    def __init__(self):
+        super().__init__()
+        self.poses = []
+
+    def render(self, scene, camera, cam_from_world, **kwargs):
+        self.poses.append(cam_from_world.detach().clone())
+        return super().render(scene, camera, cam_from_world, **kwargs)
+
+
+def test_photos_taken_in_turn_render_one_photo_per_step_and_still_fit(world):
+    scene, camera, poses = world
+    photos = _photos(scene, camera, poses, TorchRenderer())
+    wrong = _noisy_copy(scene)
+    spy = _RecordingRenderer()
+    adapted, info = adapt_map(wrong, spy, photos, 30, 0.05, 0.1, photos_per_step=1)
+    order = [next(i for i, photo in enumerate(photos) if torch.allclose(pose.double(), photo.cam_from_world)) for pose in spy.poses]
+    assert order == [0, 1, 2] * 10 and info["steps"] == 30
+    renderer = TorchRenderer()
+    before = sum(float(photo_l1(wrong, renderer, photo)) for photo in photos) / 3
+    after = sum(float(photo_l1(adapted, renderer, photo)) for photo in photos) / 3
+    assert after < 0.6 * before, (before, after)
+    # the reported losses: the mean over the photos of each one's first (photos 1 and 2 after one and two steps)
+    assert info["last_loss"] < info["first_loss"] < before
+    _, one_step = adapt_map(wrong, renderer, photos, 1, 0.05, 0.1, photos_per_step=1)
+    assert one_step["first_loss"] == pytest.approx(float(photo_l1(wrong, renderer, photos[0])), rel=1e-6)
+    # as many photos per step as there are is the default: every photo at every step
+    everyone, _ = adapt_map(wrong, renderer, photos, 5, 0.05, 0.1, photos_per_step=3)
+    default, _ = adapt_map(wrong, renderer, photos, 5, 0.05, 0.1)
+    assert torch.equal(everyone.sh, default.sh) and torch.equal(everyone.opacities, default.opacities)
+
+
+def test_the_check_compares_each_photo_with_itself_when_photos_take_turns(world):
+    """Photos of very different loss taken in turn: a check on the step's own loss would compare one photo with
+    another; the mean of each photo's first and latest loss keeps a map that reproduces its photos."""
+    scene, camera, poses = world
+    renderer = TorchRenderer()
+    g = torch.Generator().manual_seed(5)
+    photos = [replace(p, image=p.image + sigma * torch.randn(p.image.shape, generator=g))
+              for p, sigma in zip(_photos(scene, camera, poses, renderer), (0.2, 0.01, 0.05))]  # noise no colour explains
+    # step 7 renders the cleanest photo: its loss against the first step's (the noisiest) would pass the check
+    kept, info = adapt_map(scene, renderer, photos, 40, 0.01, 0.05, check_step=7, min_gain=0.1, photos_per_step=1)
+    assert kept is scene and info["kept_map"] and info["steps"] == 7
+    adapted, info = adapt_map(_noisy_copy(scene), renderer, _photos(scene, camera, poses, renderer), 40, 0.05, 0.1,
+                              check_step=7, min_gain=0.1, photos_per_step=1)
+    assert "kept_map" not in info and info["steps"] == 40
