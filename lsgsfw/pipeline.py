@@ -92,6 +92,8 @@ def select_queries(queries: list[View], shard: int, num_shards: int, names: list
         if unknown:
             raise ConfigError(f"query.names has names that are not queries of the dataset: {unknown[:5]}")
         selected = [view for view in selected if view.name in set(names)]
+    if limit is not None and limit < 0:
+        raise ConfigError(f"query.limit={limit} must be >= 0 (null: all queries)")
     return selected[:limit] if limit is not None else selected
 
 
@@ -104,8 +106,12 @@ def check_config(cfg: DictConfig) -> None:
             schemas[kind] = registry.get(kind, cfg[kind].name).schema
     check_choices(cfg, schemas)
     pipeline_device(cfg.pipeline.device)  # pipeline.device=cuda without CUDA: refused now, in one line
+    if cfg.query.num_shards < 1:
+        raise ConfigError(f"query.num_shards={cfg.query.num_shards} must be >= 1")
     if not 0 <= cfg.query.shard < cfg.query.num_shards:  # also checked by select_queries; here before the dataset loads
         raise ConfigError(f"query.shard={cfg.query.shard} must be in [0, query.num_shards={cfg.query.num_shards})")
+    if cfg.query.limit is not None and cfg.query.limit < 0:  # a negative limit would slice from the end
+        raise ConfigError(f"query.limit={cfg.query.limit} must be >= 0 (null: all queries)")
     if not cfg.pipeline.refine_check_chi2 > 0:
         raise ConfigError(f"pipeline.refine_check_chi2={cfg.pipeline.refine_check_chi2} must be > 0 (inf: no check)")
 

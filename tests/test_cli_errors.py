@@ -150,6 +150,8 @@ class TestSettings:
             ("refiner.iters=3", ["refiner.iters", "did you mean iterations?"]),
             ("dataset.preset=huge", ["dataset.preset=huge", "tiny", "small"]),
             ("query.shard=3", ["query.shard=3", "query.num_shards=1"]),
+            ("query.num_shards=0", ["query.num_shards=0", "must be >= 1"]),
+            ("query.limit=-2", ["query.limit=-2", "must be >= 0"]),
             ("pipeline.refine_check_chi2=0", ["pipeline.refine_check_chi2=0.0", "must be > 0"]),
             ("pipeline.refine_check_at=phase2", ["pipeline.refine_check_at=phase2", "valid: refined, search"]),
         ],
