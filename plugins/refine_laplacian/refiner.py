@@ -140,7 +140,11 @@ class LaplacianRefiner(Refiner):
             raise ValueError(f"refiner.reference_mask_share must be in [0, 1), got {self.cfg.reference_mask_share}")
         if not 0.0 < self.cfg.reference_consistent_share <= 1.0:
             raise ValueError(f"refiner.reference_consistent_share must be in (0, 1], got {self.cfg.reference_consistent_share}")
-        numeric_rules = {  # key: (valid, what it must be)
+        numeric_rules = {  # key: (valid, what it must be); NaN fails every comparison, so it is refused too
+            "lr": (0.0 < self.cfg.lr < float("inf"), "finite and > 0"),
+            "lr_min": (0.0 <= self.cfg.lr_min <= self.cfg.lr, f"in [0, refiner.lr={self.cfg.lr}]"),
+            "refine_scale": (0.0 < self.cfg.refine_scale < float("inf"), "finite and > 0"),
+            "min_delta": (self.cfg.min_delta >= 0, ">= 0"),
             "adapt_map_iterations": (self.cfg.adapt_map_iterations >= 0, ">= 0"),
             "adapt_map_sh_lr": (self.cfg.adapt_map_sh_lr >= 0, ">= 0"),
             "adapt_map_opacity_lr": (self.cfg.adapt_map_opacity_lr >= 0, ">= 0"),

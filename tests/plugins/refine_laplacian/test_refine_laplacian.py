@@ -43,7 +43,8 @@ def test_registered_and_built_from_a_dictconfig():
 
 
 @pytest.mark.parametrize("field,value", [("mask", "sobel"), ("translation_scale", "metres"), ("iterations", 0), ("rotation_pivot", "world"),
-                                         ("view_culling_widen", -0.1)])
+                                         ("view_culling_widen", -0.1), ("lr", float("nan")), ("lr", 0.0),
+                                         ("lr", float("inf")), ("lr_min", 0.5), ("refine_scale", 0.0), ("min_delta", -1.0)])
 def test_bad_settings_are_clear_errors(field, value):
     with pytest.raises(ValueError, match=field):
         LaplacianRefiner(LaplacianRefinerConfig(**{field: value}))
