@@ -48,6 +48,15 @@ def check_fit_config(cfg: DictConfig) -> None:
         raise ConfigError(f"fit.densify.max_gaussians={fit.densify.max_gaussians}: must be at least 1")
     if not fit.depth_weight >= 0:  # also NaN
         raise ConfigError(f"fit.depth_weight={fit.depth_weight}: must be at least 0 (0: no depth term)")
+    rules = {  # key: (valid, what it must be); NaN fails every comparison, so it is refused too
+        "ssim_weight": (0.0 <= fit.ssim_weight <= 1.0, "in [0, 1]"),
+        "densify.every": (fit.densify.every >= 1, "at least 1"),
+        "densify.stop_fraction": (0.0 <= fit.densify.stop_fraction <= 1.0, "in [0, 1]"),
+        **{f"lr.{name}": (0.0 <= rate < float("inf"), "finite and at least 0") for name, rate in fit.lr.items()},
+    }
+    for key, (valid, rule) in rules.items():
+        if not valid:
+            raise ConfigError(f"fit.{key}={OmegaConf.select(fit, key)}: must be {rule}")
 
 
 def build_renderer(cfg: DictConfig):

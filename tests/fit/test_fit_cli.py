@@ -116,10 +116,17 @@ def test_misspelt_choice_is_one_line(tmp_path, capsys):
     assert "fit.densify.strategy=mcmcc" in error_line(capsys)
 
 
-def test_a_negative_depth_weight_is_one_line(tmp_path, capsys):
+@pytest.mark.parametrize("override, expected", [
+    ("fit.depth_weight=-1", "fit.depth_weight=-1"),
+    ("fit.lr.means=nan", "fit.lr.means=nan: must be finite"),
+    ("fit.lr.opacities=-0.1", "fit.lr.opacities=-0.1"),
+    ("fit.ssim_weight=2", "fit.ssim_weight=2.0: must be in [0, 1]"),
+    ("fit.densify.every=0", "fit.densify.every=0: must be at least 1"),
+])
+def test_a_bad_number_is_one_line(tmp_path, capsys, override, expected):
     capture = write_colmap_capture(tmp_path / "capture")
-    assert fit(capture, tmp_path / "out", "fit.depth_weight=-1") == 2
-    assert "fit.depth_weight=-1" in error_line(capsys)
+    assert fit(capture, tmp_path / "out", override) == 2
+    assert expected in error_line(capsys)
 
 
 @pytest.mark.slow  # three / one whole fits through Hydra: 10-20 s of CPU
