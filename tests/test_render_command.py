@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +66,25 @@ def test_render_rejects_unknown_renderers_and_options(tmp_path, plugin_system):
         main(render_argv(tmp_path, "--renderer", "nope"))
     with pytest.raises(SystemExit, match="bad option for renderer 'plane'.*sh_degree"):
         main(render_argv(tmp_path, "--renderer", "plane", "--sh-degree", "1"))
+
+
+@pytest.mark.parametrize("change, message", [
+    (("--size", "20", "-3"), "--size 20 -3 must be positive"),
+    (("--intrinsics", "0", "10", "10", "8"), "focal lengths > 0"),
+    (("--intrinsics", "nan", "10", "10", "8"), "needs finite values"),
+    (("--scale", "0"), "--scale 0.0 must be finite and > 0"),
+    (("--out", "view.txt"), "needs an image extension"),
+])
+def test_render_refuses_bad_arguments_in_one_line(tmp_path, plugin_system, change, message):
+    argv = render_argv(tmp_path, "--renderer", "plane")
+    if change[0] in argv:  # the flag's values replaced by the bad ones
+        flag = argv.index(change[0])
+        argv[flag:flag + len(change)] = change
+    else:
+        argv += change
+    with pytest.raises(SystemExit, match=re.escape(message)):
+        main(argv)
+    assert not (tmp_path / "view.png").exists()
 
 
 def test_generator_default_renderer_respects_disabled_plugins(monkeypatch):

@@ -74,7 +74,12 @@ def view_from_arguments(args):
     if np.linalg.norm(qvec) < 1e-12:
         raise SystemExit(f"lsgsfw render: --pose quaternion {qvec} has zero norm")
     width, height = args.size
-    camera = Camera.from_fxfycxcy(width, height, *args.intrinsics)
+    if width < 1 or height < 1:
+        raise SystemExit(f"lsgsfw render: --size {width} {height} must be positive")
+    fx, fy, cx, cy = args.intrinsics
+    if not (fx > 0 and fy > 0 and np.isfinite([fx, fy, cx, cy]).all()):  # NaN fails the comparisons too
+        raise SystemExit(f"lsgsfw render: --intrinsics {fx} {fy} {cx} {cy} needs finite values and focal lengths > 0")
+    camera = Camera.from_fxfycxcy(width, height, fx, fy, cx, cy)
     return camera, pose_from_qvec_tvec(qvec, tvec)
 
 
@@ -99,6 +104,9 @@ def build_renderer(args):
         raise SystemExit(f"lsgsfw render: bad option for renderer {args.renderer!r}: {exc}") from None
 
 
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+
 def output_paths(out: Path) -> tuple[Path, Path, Path]:
     """(image, depth .npy, alpha .npy) paths for ``--out``."""
     stem = out.with_suffix("")
@@ -111,8 +119,10 @@ def main(argv: list[str]) -> int:
         raise SystemExit("lsgsfw render: give either --colmap MODEL_DIR --image NAME or --pose ... --intrinsics ... --size W H")
     if args.colmap is not None and not args.image:
         raise SystemExit("lsgsfw render: --colmap needs --image NAME")
-    if not args.out.suffix:
-        raise SystemExit(f"lsgsfw render: --out {args.out} needs an image extension (.png, .jpg)")
+    if args.out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise SystemExit(f"lsgsfw render: --out {args.out} needs an image extension ({', '.join(IMAGE_SUFFIXES)})")
+    if not 0 < args.scale < float("inf"):
+        raise SystemExit(f"lsgsfw render: --scale {args.scale} must be finite and > 0")
 
     from ..io.images import write_image
     from ..io.ply import read_ply
