@@ -173,6 +173,27 @@ BREAKS = (
         ("tests/plugins/refine_laplacian/test_refine_laplacian_map_adaptation.py",),
     ),
     Break(
+        "map_adaptation_photo_rotation_stuck",
+        "with adapt_map_photos_per_step, every step renders the same first photos instead of taking them in turn",
+        (("plugins/refine_laplacian/map_adaptation.py", "chosen = [(step * per_step + i) % len(photos) for i in range(per_step)]",
+          "chosen = [i % len(photos) for i in range(per_step)]"),),
+        ("tests/plugins/refine_laplacian/test_refine_laplacian_map_adaptation.py",),
+    ),
+    Break(
+        "map_adaptation_check_on_the_steps_photos",
+        "the adaptation's check compares the current step's photos' loss with the first step's, other photos than its own",
+        (("plugins/refine_laplacian/map_adaptation.py", 'value = info["last_loss"] = sum(latest.values()) / len(latest)',
+          'value = info["last_loss"] = float(loss.detach())'),),
+        ("tests/plugins/refine_laplacian/test_refine_laplacian_map_adaptation.py",),
+    ),
+    Break(
+        "query_limit_negative_accepted",
+        "a negative query.limit is taken as a slice from the end instead of being refused",
+        (("lsgsfw/pipeline.py", "    if cfg.query.limit is not None and cfg.query.limit < 0:", "    if False:"),
+         ("lsgsfw/pipeline.py", "    if limit is not None and limit < 0:", "    if False:")),
+        ("tests/test_cli_errors.py",),
+    ),
+    Break(
         "view_culling_reach_too_short",
         "the view test takes a Gaussian's reach as 2 standard deviations, where alpha is still above 1/255",
         (("lsgsfw/view_culling.py", "REACH_SIGMAS = 3.5 ", "REACH_SIGMAS = 2.0 "),),
