@@ -50,7 +50,8 @@ def refine_run(run_dir: Path, variants: list[str], *, limit: int = 0, renderer_n
                refine_photos: int | None = None, per_query: bool = False, map_order: str | None = None):
     """Refine the recorded Phase-2 (or true) poses of ``run_dir`` with each variant (and renderer):
     (rows per arm label, the arms, the renderers); a row holds ``rot``, ``ctr``, ``its``, ``s``,
-    ``challenging`` and ``name`` of one query."""
+    ``challenging``, ``name``, ``adapted`` (the refinement used the map adaptation's copy) and
+    ``adaptation_ratio`` (its photos' last / first loss; None where it did not run) of one query."""
     cfg = OmegaConf.load(run_dir / "run_config.yaml")
     refine_photos = refine_photos if refine_photos is not None else cfg.pipeline.get("refine_photos", 0)
     dataset = load_dataset(cfg.dataset)
@@ -86,9 +87,13 @@ def refine_run(run_dir: Path, variants: list[str], *, limit: int = 0, renderer_n
             result = refiner.refine(image, view.camera, start, scene, renderer, **extra)
             seconds = time.perf_counter() - t0
             pose = result.cam_from_world.double()
+            adaptation = result.diagnostics.get("map_adaptation") or {}
             rows[label].append({
                 "rot": float(rotation_error_deg(pose, view.cam_from_world)), "ctr": float(center_error(pose, view.cam_from_world)),
                 "its": int(result.pose_history.shape[0]), "s": seconds, "challenging": bool(view.metadata.get("challenging", False)), "name": name,
+                "adapted": bool(adaptation) and not adaptation.get("kept_map", False) and adaptation.get("steps", 0) > 0,
+                "adaptation_ratio": (adaptation["last_loss"] / adaptation["first_loss"]
+                                     if adaptation.get("first_loss") else None),
             })
             if per_query:
                 print(f"  {name} [{label}] {rows[label][-1]['rot']:.4f} deg {rows[label][-1]['ctr']:.4f} | {seconds:.1f} s", flush=True)
@@ -138,6 +143,10 @@ def main(argv: list[str]) -> int:
             per_iteration = statistics.median(1e3 * r["s"] / r["its"] for r in chosen)
             print(f"  {subset:11s} n={len(chosen):2d} {recall} | median rot {med('rot'):.4f} deg, centre {med('ctr'):.4f} | "
                   f"{med('its'):.0f} it | {med('s'):.2f} s/query | {per_iteration:.1f} ms/it")
+        ratios = sorted(r["adaptation_ratio"] for r in arm_rows if r["adaptation_ratio"] is not None)
+        if ratios:  # the map adaptation ran: on how many queries its copy was used, and its loss ratios at the end / the check
+            print(f"  map adapted on {sum(r['adapted'] for r in arm_rows)} of {len(arm_rows)} queries; the photos' loss, "
+                  f"last / first: {ratios[0]:.3f}-{ratios[-1]:.3f} (median {statistics.median(ratios):.3f})")
     if len(variants) > 1 and len(renderers) == 1:  # per-query time-per-iteration ratios against the first variant
         first = arms[0][0]
         for label, _, _ in arms[1:]:
