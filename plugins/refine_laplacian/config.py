@@ -77,11 +77,12 @@ class LaplacianRefinerConfig:
     reference_mask_levels: str = "all"
     # Adam steps on a copy of the map's colours (SH) and opacities against those database photos before the
     # refinement (map_adaptation.py): the loss's minimum moves with the map's colour errors, most along the
-    # tilt / shift valley of flat ground. Geometry stays fixed. 0: the map as it is. 40 (with the check below) chosen
-    # on the dev seeds of both worlds (README, "Where the defaults differ"): the Gaussian family's damaged maps
-    # 25 -> 38 of 40 dev queries within 0.1 deg / 0.2 m on flat fields and the low city; a map fitted to its photos
-    # fails the check and is refined as it is
-    adapt_map_iterations: int = 40
+    # tilt / shift valley of flat ground. Geometry stays fixed. 0: the map as it is. Chosen on the dev seeds of both
+    # worlds (README, "Where the defaults differ"): 40 steps of all three photos took the Gaussian family's damaged
+    # maps from 25 to 38 of 40 dev queries within 0.1 deg / 0.2 m on flat fields and the low city; 60 steps of one
+    # photo each (adapt_map_photos_per_step=1, a third fewer renders) 67 -> 72 of 80 there, 60 of 60 kept on hills,
+    # second flight and VGA; a map fitted to its photos fails the check and is refined as it is
+    adapt_map_iterations: int = 60
     adapt_map_sh_lr: float = 0.01
     adapt_map_opacity_lr: float = 0.05
     adapt_map_scale: float = 1.0  # the photos' resolution there, relative to the finest level's (the query's)
@@ -90,7 +91,7 @@ class LaplacianRefinerConfig:
     adapt_map_check_step: int = 10
     adapt_map_min_gain: float = 0.1
     # photos rendered per adaptation step, taken in turn (a trainer's one view per step); 0: all of them every step
-    adapt_map_photos_per_step: int = 0
+    adapt_map_photos_per_step: int = 1
     # render only the part of the map that may reach the refined views (lsgsfw/view_culling.py: the same pixels; a
     # neighbourhood about the pose, built again when a pose leaves it): on a large map the renderer's per-Gaussian
     # work follows the part the query sees. widen: the neighbourhood's frustum is wider by this share of the image's

@@ -159,7 +159,7 @@ def test_a_default_run_masks_phase_3_with_database_photos(tiny_run):
     """The run hands the dataset's database to the localizer (pipeline.refine_photos=3): the records
     name the photos Phase 3 used, and at every level their mask dropped some of the pixels they see
     (refiner.reference_mask_share=0.15 of them); the map's colours were fitted to them first
-    (refiner.adapt_map_iterations=40) unless the check kept the map as it is."""
+    (refiner.adapt_map_iterations=60, one photo per step) unless the check kept the map as it is."""
     records = _records(tiny_run)
     for record in records.values():
         refine = record["diagnostics"]["refine"]
@@ -167,5 +167,5 @@ def test_a_default_run_masks_phase_3_with_database_photos(tiny_run):
         dropped = [level["reference_mask_dropped"] for level in refine["levels"]]
         assert len(dropped) == 2 and all(0.0 < share <= 0.15 + 1e-6 for share in dropped), dropped
         adaptation = refine["map_adaptation"]  # the map's colours fitted to those photos first, or kept by the check
-        assert adaptation["steps"] == 40 or (adaptation.get("kept_map") and adaptation["steps"] == 10), adaptation
+        assert adaptation["steps"] == 60 or (adaptation.get("kept_map") and adaptation["steps"] == 10), adaptation
         assert adaptation["last_loss"] < adaptation["first_loss"] or adaptation.get("kept_map"), adaptation
