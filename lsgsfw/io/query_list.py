@@ -15,11 +15,13 @@ from .errors import FormatError
 
 
 def read_query_list(path: str | Path) -> list[tuple[str, ColmapCamera]]:
-    """``[(name, camera), ...]`` in file order. Blank lines and ``#`` comments are skipped."""
+    """``[(name, camera), ...]`` in file order. Blank lines and ``#`` comments are skipped; a name listed
+    twice or a list without any query is a :class:`FormatError`."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: query list not found")
     queries = []
+    first_line: dict[str, int] = {}  # name -> the line that listed it first
     with open(path, encoding="utf-8") as f:
         for number, line in enumerate(f, start=1):
             fields = line.split()
@@ -28,6 +30,9 @@ def read_query_list(path: str | Path) -> list[tuple[str, ColmapCamera]]:
             if len(fields) < 4:
                 raise FormatError(path, f"line {number}: expected 'NAME MODEL WIDTH HEIGHT PARAMS...', got {line.strip()!r}")
             name, model = fields[0], fields[1]
+            if name in first_line:  # results are keyed by name: a second entry would overwrite the first's
+                raise FormatError(path, f"line {number}: {name} is listed twice (first on line {first_line[name]})")
+            first_line[name] = number
             try:
                 camera = ColmapCamera(len(queries) + 1, model, int(fields[2]), int(fields[3]),
                                       np.array([float(v) for v in fields[4:]]), source=path)
@@ -35,6 +40,8 @@ def read_query_list(path: str | Path) -> list[tuple[str, ColmapCamera]]:
                 raise FormatError(path, f"line {number}: {e}") from e
             check_camera_model(camera, f"{path} line {number}")
             queries.append((name, camera))
+    if not queries:
+        raise FormatError(path, "the query list names no query (only blank lines or # comments)")
     return queries
 
 

@@ -47,3 +47,16 @@ def test_malformed(tmp_path, line, fragment):
 def test_missing(tmp_path):
     with pytest.raises(FileNotFoundError, match="q.txt"):
         read_query_list(tmp_path / "q.txt")
+
+
+def test_a_name_listed_twice_is_refused_with_both_lines(tmp_path):
+    (tmp_path / "q.txt").write_text("a.jpg PINHOLE 640 480 500 500 320 240\n# x\nb.jpg PINHOLE 640 480 500 500 320 240\n"
+                                    "a.jpg PINHOLE 640 480 400 400 320 240\n")
+    with pytest.raises(FormatError, match="line 4: a.jpg is listed twice \\(first on line 1\\)"):
+        read_query_list(tmp_path / "q.txt")
+
+
+def test_a_list_without_queries_is_refused(tmp_path):
+    (tmp_path / "q.txt").write_text("# only a comment\n\n")
+    with pytest.raises(FormatError, match="names no query"):
+        read_query_list(tmp_path / "q.txt")
