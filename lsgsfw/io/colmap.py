@@ -257,6 +257,10 @@ def read_model(
     for image in images.values():
         if image.camera_id not in cameras:
             raise FormatError(path / f"images{ext}", f"image {image.name!r} refers to camera {image.camera_id}, which is not in cameras{ext}")
+        # a NaN or zero quaternion would become a NaN pose that every later stage carries silently
+        if not (np.isfinite(image.qvec).all() and np.isfinite(image.tvec).all() and np.linalg.norm(image.qvec) > 1e-12):
+            raise FormatError(path / f"images{ext}", f"image {image.name!r} has a pose that is not finite or a zero quaternion "
+                                                     f"(qvec {image.qvec.tolist()}, tvec {image.tvec.tolist()})")
     return cameras, images, points3D
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import struct
 
 import numpy as np
@@ -209,6 +210,17 @@ def test_image_with_unknown_camera(tmp_path):
     images[1].camera_id = 99
     write_model(tmp_path, cameras, images, points, ext=".txt")
     with pytest.raises(FormatError, match="camera 99"):
+        read_model(tmp_path)
+
+
+@pytest.mark.parametrize("ext", [".bin", ".txt"])
+@pytest.mark.parametrize("field, value", [("qvec", [0.0, 0.0, 0.0, 0.0]), ("qvec", [float("nan"), 0.0, 0.0, 1.0]),
+                                          ("tvec", [0.0, float("inf"), 0.0])])
+def test_image_with_a_pose_that_is_not_a_pose(tmp_path, ext, field, value):
+    cameras, images, points = random_model()
+    setattr(images[2], field, np.array(value))
+    write_model(tmp_path, cameras, images, points, ext=ext)
+    with pytest.raises(FormatError, match=f"images{re.escape(ext)}.*'seq/img_002.jpg' has a pose that is not finite or a zero quaternion"):
         read_model(tmp_path)
 
 
