@@ -145,7 +145,8 @@ def _camera_source(cam: ColmapCamera) -> str:
 
 
 def check_camera_model(cam: ColmapCamera, path: str | Path | None = None) -> None:
-    """Raise :class:`FormatError` unless ``cam`` is one of :data:`SUPPORTED_MODELS` with the right param count."""
+    """Raise :class:`FormatError` unless ``cam`` is one of :data:`SUPPORTED_MODELS` with the right param count,
+    a positive size, finite params and positive focal lengths."""
     where = path if path is not None else _camera_source(cam)
     if cam.model not in SUPPORTED_MODELS:
         raise FormatError(
@@ -156,6 +157,12 @@ def check_camera_model(cam: ColmapCamera, path: str | Path | None = None) -> Non
     if len(cam.params) != NUM_PARAMS[cam.model]:
         raise FormatError(
             where, f"camera {cam.camera_id} ({cam.model}) has {len(cam.params)} params, expected {NUM_PARAMS[cam.model]}"
+        )
+    focal = cam.params[:1] if cam.model in ("SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL") else cam.params[:2]
+    if cam.width < 1 or cam.height < 1 or not np.isfinite(cam.params).all() or not (focal > 0).all():
+        raise FormatError(
+            where, f"camera {cam.camera_id} ({cam.model}, {cam.width}x{cam.height}) needs a positive size, finite params "
+                   f"and focal lengths > 0, got {np.asarray(cam.params).tolist()}"
         )
 
 

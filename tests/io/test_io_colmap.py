@@ -187,6 +187,16 @@ def test_wrong_param_count(tmp_path):
         read_model(tmp_path)
 
 
+@pytest.mark.parametrize("line", ["1 PINHOLE 640 480 0 500 320 240", "1 SIMPLE_RADIAL 640 480 -300 320 240 0.01",
+                                  "1 PINHOLE 640 480 500 nan 320 240", "1 OPENCV 640 480 500 500 320 240 inf 0 0 0",
+                                  "1 PINHOLE 0 480 500 500 320 240"])
+def test_camera_values_that_cannot_be_a_camera(tmp_path, line):
+    (tmp_path / "cameras.txt").write_text(line + "\n")
+    (tmp_path / "images.txt").write_text("")
+    with pytest.raises(FormatError, match="cameras.txt.*camera 1 .*needs a positive size, finite params and focal lengths > 0"):
+        read_model(tmp_path)
+
+
 @pytest.mark.parametrize("name", ["cameras.bin", "images.bin", "points3D.bin"])
 def test_truncated_binary(tmp_path, name):
     write_model(tmp_path, *random_model(), ext=".bin")
