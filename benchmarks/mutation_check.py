@@ -194,6 +194,19 @@ BREAKS = (
         ("tests/test_cli_errors.py",),
     ),
     Break(
+        "colmap_pose_not_checked",
+        "a COLMAP image with a NaN or zero-quaternion pose is read as it is (a NaN pose downstream)",
+        (("lsgsfw/io/colmap.py", "if not (np.isfinite(image.qvec).all() and np.isfinite(image.tvec).all() and np.linalg.norm(image.qvec) > 1e-12):",
+          "if False:"),),
+        ("tests/io/test_io_colmap.py",),
+    ),
+    Break(
+        "query_list_duplicates_accepted",
+        "an hloc query list that names a query twice is read as it is (the second result overwrites the first)",
+        (("lsgsfw/io/query_list.py", "            if name in first_line:", "            if False:"),),
+        ("tests/io/test_io_query_list.py",),
+    ),
+    Break(
         "view_culling_reach_too_short",
         "the view test takes a Gaussian's reach as 2 standard deviations, where alpha is still above 1/255",
         (("lsgsfw/view_culling.py", "REACH_SIGMAS = 3.5 ", "REACH_SIGMAS = 2.0 "),),
