@@ -189,8 +189,7 @@ BREAKS = (
     Break(
         "query_limit_negative_accepted",
         "a negative query.limit is taken as a slice from the end instead of being refused",
-        (("lsgsfw/pipeline.py", "    if cfg.query.limit is not None and cfg.query.limit < 0:", "    if False:"),
-         ("lsgsfw/pipeline.py", "    if limit is not None and limit < 0:", "    if False:")),
+        (("lsgsfw/pipeline.py", "    if limit is not None and limit < 0:", "    if False:"),),
         ("tests/test_cli_errors.py",),
     ),
     Break(

@@ -82,18 +82,26 @@ def _diff_keys(a: Any, b: Any, prefix: str = "") -> set[str]:
     return set() if a == b else {prefix.rstrip(".")}
 
 
-def select_queries(queries: list[View], shard: int, num_shards: int, names: list[str], limit: int | None) -> list[View]:
-    """The queries of this shard (index % num_shards == shard), optionally by name and capped."""
+def check_query_selection(shard: int, num_shards: int, limit: int | None) -> None:
+    """ConfigError unless ``shard`` lies in [0, num_shards) and ``limit`` is None or >= 0 (a negative
+    limit would slice the queries from the end)."""
+    if num_shards < 1:
+        raise ConfigError(f"query.num_shards={num_shards} must be >= 1")
     if not 0 <= shard < num_shards:
         raise ConfigError(f"query.shard={shard} must be in [0, query.num_shards={num_shards})")
+    if limit is not None and limit < 0:
+        raise ConfigError(f"query.limit={limit} must be >= 0 (null: all queries)")
+
+
+def select_queries(queries: list[View], shard: int, num_shards: int, names: list[str], limit: int | None) -> list[View]:
+    """The queries of this shard (index % num_shards == shard), optionally by name and capped."""
+    check_query_selection(shard, num_shards, limit)
     selected = [view for index, view in enumerate(queries) if index % num_shards == shard]
     if names:
         unknown = sorted(set(names) - {view.name for view in queries})
         if unknown:
             raise ConfigError(f"query.names has names that are not queries of the dataset: {unknown[:5]}")
         selected = [view for view in selected if view.name in set(names)]
-    if limit is not None and limit < 0:
-        raise ConfigError(f"query.limit={limit} must be >= 0 (null: all queries)")
     return selected[:limit] if limit is not None else selected
 
 
@@ -106,12 +114,7 @@ def check_config(cfg: DictConfig) -> None:
             schemas[kind] = registry.get(kind, cfg[kind].name).schema
     check_choices(cfg, schemas)
     pipeline_device(cfg.pipeline.device)  # pipeline.device=cuda without CUDA: refused now, in one line
-    if cfg.query.num_shards < 1:
-        raise ConfigError(f"query.num_shards={cfg.query.num_shards} must be >= 1")
-    if not 0 <= cfg.query.shard < cfg.query.num_shards:  # also checked by select_queries; here before the dataset loads
-        raise ConfigError(f"query.shard={cfg.query.shard} must be in [0, query.num_shards={cfg.query.num_shards})")
-    if cfg.query.limit is not None and cfg.query.limit < 0:  # a negative limit would slice from the end
-        raise ConfigError(f"query.limit={cfg.query.limit} must be >= 0 (null: all queries)")
+    check_query_selection(cfg.query.shard, cfg.query.num_shards, cfg.query.limit)  # before the dataset loads
     if not cfg.pipeline.refine_check_chi2 > 0:
         raise ConfigError(f"pipeline.refine_check_chi2={cfg.pipeline.refine_check_chi2} must be > 0 (inf: no check)")
 

@@ -42,13 +42,10 @@ def check_fit_config(cfg: DictConfig) -> None:
         schemas["renderer"] = registry.get("renderer", cfg.renderer.name).schema
     check_choices(cfg, schemas)
     fit = cfg.fit
-    if fit.iterations < 1:
-        raise ConfigError(f"fit.iterations={fit.iterations}: must be at least 1")
-    if fit.densify.max_gaussians < 1:
-        raise ConfigError(f"fit.densify.max_gaussians={fit.densify.max_gaussians}: must be at least 1")
-    if not fit.depth_weight >= 0:  # also NaN
-        raise ConfigError(f"fit.depth_weight={fit.depth_weight}: must be at least 0 (0: no depth term)")
     rules = {  # key: (valid, what it must be); NaN fails every comparison, so it is refused too
+        "iterations": (fit.iterations >= 1, "at least 1"),
+        "densify.max_gaussians": (fit.densify.max_gaussians >= 1, "at least 1"),
+        "depth_weight": (fit.depth_weight >= 0, "at least 0 (0: no depth term)"),
         "ssim_weight": (0.0 <= fit.ssim_weight <= 1.0, "in [0, 1]"),
         "densify.every": (fit.densify.every >= 1, "at least 1"),
         "densify.stop_fraction": (0.0 <= fit.densify.stop_fraction <= 1.0, "in [0, 1]"),
